@@ -46,7 +46,9 @@ pub struct BenchQpArgs {
     /// One JSON object: trial, frames, warm_median_us, warm_p99_us, warm_mean_iterations,
     /// cold_median_us, cold_p99_us, clarabel_median_us, clarabel_p99_us,
     /// clarabel_fresh_median_us, clarabel_fresh_p99_us, clarabel_over_warm_median,
-    /// frame_median_us, frame_p99_us, max_abs_diff_vs_clarabel, warm_failures, optimised_build.
+    /// static_opt_leg_median_us, static_opt_leg_p99_us, envelope_approximate_fraction,
+    /// frame_median_us, frame_p99_us, frame_best_median_us, frame_best_p99_us (each frame's
+    /// fastest of 3 identical passes), max_abs_diff_vs_clarabel, warm_failures, optimised_build.
     #[arg(long)]
     pub json: bool,
     /// Trial manifest (default: the bundled data/vicon-walking/trial.toml).

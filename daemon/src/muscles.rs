@@ -208,12 +208,24 @@ struct Fitted {
 }
 
 impl Fitted {
+    /// Σ cₖ·m[iₖ] in four independent partial sums. One running sum makes every term wait for
+    /// the previous add (its latency, about 4 cycles), which made this loop, 3024 terms per
+    /// leg, the largest single cost of a frame; four sums let the adds overlap. The
+    /// summation order is fixed, so the result is still deterministic.
     #[inline]
     fn eval(&self, monomials: &[f64]) -> f64 {
-        self.terms
-            .iter()
-            .map(|&(i, c)| c * monomials[usize::from(i)])
-            .sum()
+        let term = |&(i, c): &(u16, f64)| c * monomials.get(usize::from(i)).copied().unwrap_or(0.0);
+        let mut sums = [0.0; 4];
+        let mut chunks = self.terms.chunks_exact(4);
+        for chunk in &mut chunks {
+            for (s, t) in sums.iter_mut().zip(chunk) {
+                *s += term(t);
+            }
+        }
+        for (s, t) in sums.iter_mut().zip(chunks.remainder()) {
+            *s += term(t);
+        }
+        (sums[0] + sums[1]) + (sums[2] + sums[3])
     }
 }
 
@@ -327,6 +339,24 @@ pub struct MuscleState {
     /// when the tension adds to the medial compartment's load. This, not u, is what
     /// DESIGN §5.7's Σ F0ᵢ aᵢ cᵢ uᵢ uses.
     pub knee_frontal_moment_arm_m: f64,
+}
+
+/// Which outputs [`MuscleModel::evaluate_selected`] computes. The knee line's cosine c and
+/// frontal moment arm w are always computed; they are what the point-contact split needs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct MuscleOutputs {
+    /// Bit j set: moment arms about coordinate j.
+    pub coordinates: u8,
+    /// The knee offset u ([`MuscleState::knee_medial_offset_m`]).
+    pub medial_offset: bool,
+}
+
+impl MuscleOutputs {
+    /// Everything.
+    pub const ALL: MuscleOutputs = MuscleOutputs {
+        coordinates: 0b1_1111,
+        medial_offset: true,
+    };
 }
 
 /// A leg's evaluated muscles: a fixed-capacity buffer, reused every frame.
@@ -681,6 +711,24 @@ impl MuscleModel {
         scaling: &Scaling,
         out: &mut LegMuscles,
     ) -> u8 {
+        self.evaluate_selected(leg, q_rad, quadriceps, scaling, MuscleOutputs::ALL, out)
+    }
+
+    /// [`evaluate`](Self::evaluate), computing only the outputs `selected` asks for; the others
+    /// are set to NaN so that a caller who reads one it did not ask for sees it at once.
+    /// Static optimisation skips hip rotation when that row is not balanced, and the
+    /// informational offset u: a quarter of the model's terms.
+    pub fn evaluate_selected(
+        &self,
+        leg: Leg,
+        q_rad: &[f64; 5],
+        quadriceps: QuadricepsLine,
+        scaling: &Scaling,
+        selected: MuscleOutputs,
+        out: &mut LegMuscles,
+    ) -> u8 {
+        // The shared patellar-tendon line is built from the quadriceps' offsets.
+        let with_offset = selected.medial_offset || quadriceps == QuadricepsLine::PatellarTendon;
         let mut x = [0.0; 5];
         let mut clamped = 0u8;
         for j in 0..5 {
@@ -709,6 +757,7 @@ impl MuscleModel {
             s.max_isometric_force_n = m.max_isometric_force_n;
             for j in 0..5 {
                 s.moment_arms_m[j] = match &m.moment_arms[j] {
+                    _ if selected.coordinates & (1 << j) == 0 => f64::NAN,
                     Some(f) => f.eval(monomials) * scaling.moment_arm[j],
                     None => 0.0,
                 };
@@ -719,11 +768,16 @@ impl MuscleModel {
                 s.knee_frontal_moment_arm_m,
             ) = match &m.knee_line {
                 Some(k) => (
-                    k.medial_offset.eval(monomials) * scaling.offset,
+                    if with_offset {
+                        k.medial_offset.eval(monomials) * scaling.offset
+                    } else {
+                        f64::NAN
+                    },
                     k.axial_cosine.eval(monomials),
                     k.frontal_moment_arm.eval(monomials) * scaling.offset,
                 ),
-                None => (0.0, 0.0, 0.0),
+                None if with_offset => (0.0, 0.0, 0.0),
+                None => (f64::NAN, 0.0, 0.0),
             };
         }
         if quadriceps == QuadricepsLine::PatellarTendon {

@@ -430,6 +430,7 @@ impl Pipeline {
                 },
                 ..LegLoad::default()
             };
+            let mut solved = false;
             if let Some(poses) = &leg_poses[i] {
                 let angles = mechanics::joint_angles(leg, poses);
                 let knee = mechanics::knee_moments(leg, &poses.shank, load);
@@ -455,6 +456,7 @@ impl Pipeline {
                         segment_lengths: SegmentLengths::from_poses(poses),
                     };
                     self.last_static_inputs[i] = Some(input);
+                    solved = true;
                     let so = self
                         .statics
                         .solve_leg(leg, &input, &self.geometry, should_stop);
@@ -499,6 +501,9 @@ impl Pipeline {
                     self.constant_split_medial * contact.total_n;
             }
 
+            if !solved {
+                self.statics.leg_unloaded(leg);
+            }
             let state = &mut self.legs[i];
             let transition = if unowned_load {
                 Transition::None

@@ -13,11 +13,11 @@ use genu_schemas::{Leg, flags};
 use crate::config::{Config, MuscleScalingSource};
 use crate::contact::{ContactForces, ContactGeometry, split_point_contact};
 use crate::muscles::{
-    KNEE, LegMuscles, MAX_MUSCLES_PER_LEG, MuscleGroup, MuscleModel, QuadricepsLine, Scaling,
-    SegmentLengths,
+    KNEE, LegMuscles, MAX_MUSCLES_PER_LEG, MuscleGroup, MuscleModel, MuscleOutputs, QuadricepsLine,
+    Scaling, SegmentLengths,
 };
 use crate::qp::clarabel::ClarabelQp;
-use crate::qp::{ActiveSetSolver, MAX_VARS, QpError, QpProblem, QpStatus, Start};
+use crate::qp::{ActiveSetSolver, MAX_VARS, QpError, QpProblem, QpStatus, Start, WorkingSet};
 
 /// Coordinates balanced by default: hip flexion, hip adduction, knee, ankle (DESIGN §5.7).
 /// Hip rotation is optional (`[solver] balance_hip_rotation`).
@@ -98,6 +98,57 @@ struct LegWork {
     muscles: LegMuscles,
     last_good: [f64; MAX_VARS],
     has_good: bool,
+    /// Warm starts across loadings: the main solver's, then each envelope bound's.
+    onset: [OnsetWarmStart; 3],
+}
+
+/// Warm starts one solver at a loading onset (the first solve after frames without one) from
+/// its working set at the previous onset. Gait is periodic, so the last heel strike's working
+/// set is a far better start for this heel strike than the last toe-off's, which is what the
+/// solver holds otherwise: on the bundled trial a heel-strike solve went from 11–42
+/// working-set changes to 2–11. Plain data; allocates nothing.
+#[derive(Debug, Clone, Copy)]
+pub struct OnsetWarmStart {
+    at_onset: bool,
+    /// The working set at the last onset, and a value the caller keeps with it.
+    saved: Option<(WorkingSet, f64)>,
+}
+
+impl Default for OnsetWarmStart {
+    fn default() -> Self {
+        OnsetWarmStart {
+            at_onset: true,
+            saved: None,
+        }
+    }
+}
+
+impl OnsetWarmStart {
+    /// The solver was not run this frame: its next solve starts a loading.
+    pub fn unloaded(&mut self) {
+        self.at_onset = true;
+    }
+
+    /// Call before solving: at an onset, puts the last onset's working set into `solver`
+    /// and returns the value saved with it.
+    pub fn prepare(&self, solver: &mut ActiveSetSolver) -> Option<f64> {
+        match (self.at_onset, &self.saved) {
+            (true, Some((set, value))) => {
+                solver.restore_working_set(set);
+                Some(*value)
+            }
+            _ => None,
+        }
+    }
+
+    /// Call after solving: at an onset, remembers `solver`'s working set (when `solved`) and
+    /// `value` for the next onset.
+    pub fn record(&mut self, solver: &ActiveSetSolver, value: f64, solved: bool) {
+        if self.at_onset && solved {
+            self.saved = Some((solver.working_set(), value));
+        }
+        self.at_onset = false;
+    }
 }
 
 /// Static optimisation for both legs, with every buffer allocated up front.
@@ -124,10 +175,10 @@ pub fn default_weight(group: MuscleGroup) -> f64 {
     }
 }
 
-/// Working-set changes an envelope solve may make. A bound that needs more (a big jump in t
-/// after a change of gait phase) is left approximate for this frame and refined on the next,
-/// rather than letting one solve run for the main solver's full cap.
-const ENVELOPE_ITERATION_LIMIT: usize = 6;
+/// Working-set changes an envelope solve may make in one frame. A bound whose working set
+/// moves further (a change of gait phase) is left approximate for this frame and continues
+/// from where it stopped on the next, so the envelope never costs more than this per frame.
+const ENVELOPE_ITERATION_LIMIT: usize = 4;
 
 fn envelope_solver() -> ActiveSetSolver {
     let mut s = ActiveSetSolver::new();
@@ -135,10 +186,23 @@ fn envelope_solver() -> ActiveSetSolver {
     s
 }
 
-/// Warm solves per envelope bound at most.
-const ENVELOPE_STEPS: usize = 2;
-/// Relative error on the cost excess at which an envelope bound is accepted.
-const ENVELOPE_TOLERANCE: f64 = 0.1;
+/// Working-set changes per leg and frame, main solve included, beyond which the envelope gets
+/// no more (the main solve always gets what it needs: it is the answer). This bounds the
+/// frame's cost without reading a clock, so the pipeline stays deterministic: on the bundled
+/// trial a leg's solves fit it on all but a few per cent of frames, and those frames are
+/// flagged `envelope_approximate`.
+const LEG_ITERATION_BUDGET: usize = 8;
+
+/// Warm solves per bound and frame at most: a second, at the corrected t, only when the first
+/// solved but its certificate is not within tolerance (the data moved t's target: at a new
+/// kinematics sample, for instance).
+const ENVELOPE_SOLVES_PER_BOUND: usize = 2;
+
+/// A bound counts as exact when its certified distance from the true extreme (see
+/// [`envelope`]) is at most this fraction of the bound's distance from the optimum's F_M…
+const ENVELOPE_RELATIVE_TOLERANCE: f64 = 0.05;
+/// …or at most this many newtons.
+const ENVELOPE_ABSOLUTE_TOLERANCE_N: f64 = 1.0;
 
 impl StaticOptimisation {
     /// Builds the problems for the model's muscles. Allocates; nothing after this does,
@@ -204,6 +268,7 @@ impl StaticOptimisation {
                 muscles: LegMuscles::default(),
                 last_good: [0.0; MAX_VARS],
                 has_good: false,
+                onset: [OnsetWarmStart::default(); 3],
             })
         };
         Ok(StaticOptimisation {
@@ -239,9 +304,20 @@ impl StaticOptimisation {
             }
             _ => self.scaling[leg.index()],
         };
-        let clamped =
-            self.model
-                .evaluate(leg, &load.q_rad, self.quadriceps, &scaling, &mut w.muscles);
+        let selected = MuscleOutputs {
+            coordinates: self.rows[..self.row_count]
+                .iter()
+                .fold(0, |mask, &j| mask | (1 << j)),
+            medial_offset: false,
+        };
+        let clamped = self.model.evaluate_selected(
+            leg,
+            &load.q_rad,
+            self.quadriceps,
+            &scaling,
+            selected,
+            &mut w.muscles,
+        );
         let m = w.muscles.count;
         let d = geometry.medial_offset_m + geometry.lateral_offset_m;
         let ny = geometry.plateau_tilt_rad.cos();
@@ -281,6 +357,14 @@ impl StaticOptimisation {
         clamped
     }
 
+    /// Tells the solvers that `leg` was not solved this frame (swing, or no kinematics), so
+    /// its next solve starts a new loading and warm-starts from the last loading's onset.
+    pub fn leg_unloaded(&mut self, leg: Leg) {
+        for onset in self.legs[leg.index()].onset.iter_mut() {
+            onset.unloaded();
+        }
+    }
+
     /// The leg's QP as last filled.
     pub fn problem(&self, leg: Leg) -> &QpProblem {
         &self.legs[leg.index()].problem
@@ -298,6 +382,12 @@ impl StaticOptimisation {
         let clamped = self.fill_problem(leg, load, geometry);
         let w = &mut self.legs[leg.index()];
         let m = w.muscles.count;
+        w.onset[0].prepare(&mut w.solver);
+        for side in 0..2 {
+            if let Some(t) = w.onset[1 + side].prepare(&mut w.envelope[side]) {
+                w.envelope_scale[side] = t;
+            }
+        }
         let (path, iterations) = match w.solver.solve(&w.problem, Start::Warm, should_stop) {
             QpStatus::Optimal => (SolvePath::Warm, w.solver.iterations() as u32),
             _ => match w.solver.solve(&w.problem, Start::Cold, should_stop) {
@@ -334,6 +424,11 @@ impl StaticOptimisation {
         ) {
             w.has_good = true;
         }
+        w.onset[0].record(
+            &w.solver,
+            0.0,
+            matches!(path, SolvePath::Warm | SolvePath::Cold),
+        );
         let x = &w.last_good[..n];
         let (mut axial, mut frontal) = (0.0, 0.0);
         for (s, a) in w.muscles.as_slice().iter().zip(x.iter()) {
@@ -363,6 +458,7 @@ impl StaticOptimisation {
                 contact.medial_n,
                 optimum,
                 self.envelope_epsilon,
+                LEG_ITERATION_BUDGET.saturating_sub(iterations as usize),
                 should_stop,
             )
         } else {
@@ -382,80 +478,87 @@ impl StaticOptimisation {
 }
 
 /// The envelope of F_M over {a feasible, cost(a) ≤ (1+ε)·cost*} (Lundberg et al. 2013's
-/// solution space). F_M is linear in a (its gradient is the medial inequality row), so each
-/// bound is the minimiser of cost(a) ± t·F_M(a) for the t at which the cost reaches the budget
-/// (a Lagrangian of this convex problem). Near the optimum the cost excess grows as t², so t is
-/// corrected by t ← t·√(target excess / excess), starting from the previous frame's t: on a
-/// 1 kHz stream one or two warm solves per bound land within [`ENVELOPE_TOLERANCE`] of the
-/// budget. A bound that does not converge in [`ENVELOPE_STEPS`] solves keeps the best feasible
-/// iterate and is flagged approximate (inside the true envelope, never outside).
+/// solution space), from one or two warm active-set solves per bound and frame.
+///
+/// F_M is linear in a (its gradient g is the medial inequality row), so the maximiser of F_M
+/// on the budget is the minimiser y(t) of cost(a) − t·F_M(a) for the t at which the cost
+/// excess e(t) = cost(y) − cost* reaches the budget E = ε·cost* (a Lagrangian of this convex
+/// problem; the minimum is the same with +t). Each solve is warm from the previous one's
+/// working set and t; then it:
+///
+/// - **Meets the budget exactly along a segment.** Every point x* + θ·(y − x*) satisfies the
+///   equality rows (both ends do) and stays inside the bounds and F ≥ 0 rows up to a ratio
+///   test's θ_max; its cost is cost* + θβ + ½θ²α (β = ∇cost(x*)·d, α = dᵀHd). The reported
+///   bound is F_M at the largest admissible θ with cost ≤ cost* + E: a feasible, within-budget
+///   activation, so the envelope is never wider than the true one. This holds for an iterate
+///   cut short by the iteration cap too.
+/// - **Certifies how far it is from the true extreme.** The value function v(e) = max F_M
+///   on cost ≤ cost* + e is concave with supergradient 1/t at e(t) (y(t) is its maximiser
+///   there), so v(E) ≤ F_M(y) + (E − e(t))/t: a Lagrangian dual bound. The bound is flagged
+///   approximate when the gap between that and the reported bound exceeds
+///   [`ENVELOPE_RELATIVE_TOLERANCE`] of the bound's distance from F_M(x*) and
+///   [`ENVELOPE_ABSOLUTE_TOLERANCE_N`], or when no solve completed (no certificate then).
+/// - **Corrects t.** For a fixed working set e(t) ∝ t² exactly, so t ← t·√(E/e(t)). A second
+///   solve at the corrected t runs when the first is not within tolerance
+///   ([`ENVELOPE_SOLVES_PER_BOUND`]); the corrected t is kept for the next frame, on which
+///   the working set rarely changes at 1 kHz.
+///
+/// Working-set changes are capped per solve ([`ENVELOPE_ITERATION_LIMIT`]) and per leg and
+/// frame with the main solve ([`LEG_ITERATION_BUDGET`]), which bounds the frame's cost without
+/// a clock. `tests/trials` checks the result against the exact envelope (a second-order cone
+/// program, [`crate::qp::clarabel::near_optimal_minimum`]) on the bundled trial.
 fn envelope(
     w: &mut LegWork,
     medial_at_optimum: f64,
     optimum: f64,
     epsilon: f64,
+    mut iterations_left: usize,
     should_stop: &mut dyn FnMut() -> bool,
 ) -> ((f64, f64), bool) {
     let n = w.problem.n();
-    let target = optimum * epsilon;
-    let mut bounds = [medial_at_optimum; 2];
-    let mut approximate = false;
-    if target <= 1e-12 {
+    let budget = optimum * epsilon;
+    if budget <= 1e-12 {
         return ((medial_at_optimum, medial_at_optimum), false);
     }
+    let mut bounds = [medial_at_optimum; 2];
+    let mut approximate = false;
     let mut gradient = [0.0; MAX_VARS];
-    gradient[..n].copy_from_slice(&w.problem.in_row(0)[..n]);
-    let offset = -w.problem.b_in()[0];
+    gradient[..n].copy_from_slice(w.problem.in_row(0));
     for (side, sign) in [(0usize, 1.0f64), (1, -1.0)] {
-        let mut t = w.envelope_scale[side].max(1e-9);
-        let mut converged = false;
-        for _ in 0..ENVELOPE_STEPS {
-            for (g, gr) in w.problem.linear_mut()[..n]
-                .iter_mut()
-                .zip(gradient[..n].iter())
-            {
-                *g = sign * t * gr;
+        // Best improvement over the optimum's F_M, and the least certified upper bound on it.
+        let (mut improvement, mut certified) = (0.0f64, f64::INFINITY);
+        let mut solved = false;
+        for _ in 0..ENVELOPE_SOLVES_PER_BOUND {
+            let t = w.envelope_scale[side].max(1e-9);
+            for (l, g) in w.problem.linear_mut().iter_mut().zip(&gradient[..n]) {
+                *l = sign * t * g;
             }
-            if w.envelope[side].solve(&w.problem, Start::Warm, should_stop) != QpStatus::Optimal {
+            let limit = ENVELOPE_ITERATION_LIMIT.min(iterations_left);
+            w.envelope[side].set_iteration_limit(limit);
+            let status = w.envelope[side].solve(&w.problem, Start::Warm, should_stop);
+            iterations_left -= w.envelope[side].iterations().min(iterations_left);
+            solved = status == QpStatus::Optimal;
+            let Some(step) =
+                segment_to_budget(&w.problem, &w.last_good[..n], w.envelope[side].x(), budget)
+            else {
+                break;
+            };
+            // −sign·slope > 0: F_M moves the way this side wants (down for the minimum).
+            improvement = improvement.max(-sign * step.slope * step.theta);
+            if !solved || step.excess_at_end <= 0.0 {
                 break;
             }
-            let x = &w.envelope[side].x()[..n];
-            let quadratic: f64 = x
-                .iter()
-                .zip(w.problem.hessian_diag())
-                .map(|(xi, h)| 0.5 * h * xi * xi)
-                .sum();
-            let excess = (quadratic - optimum).max(1e-300);
-            let medial = offset
-                + gradient[..n]
-                    .iter()
-                    .zip(x)
-                    .map(|(g, xi)| g * xi)
-                    .sum::<f64>();
-            if excess <= target * (1.0 + ENVELOPE_TOLERANCE) {
-                // Feasible for the budget (within tolerance): the best bound so far.
-                let better = if side == 0 {
-                    medial < bounds[0]
-                } else {
-                    medial > bounds[1]
-                };
-                if better {
-                    bounds[side] = medial;
-                }
-            }
-            if (excess / target - 1.0).abs() <= ENVELOPE_TOLERANCE {
-                converged = true;
+            certified = certified.min(-sign * step.slope + (budget - step.excess_at_end) / t);
+            w.envelope_scale[side] = t * (budget / step.excess_at_end).sqrt().clamp(0.1, 10.0);
+            if certified_within_tolerance(certified, improvement) {
                 break;
             }
-            // excess ∝ t² near the optimum; the clamp keeps one bad step from running away.
-            t *= (target / excess).sqrt().clamp(0.1, 10.0);
         }
-        approximate |= !converged;
-        w.envelope_scale[side] = t;
+        bounds[side] = medial_at_optimum - sign * improvement;
+        approximate |= !certified_within_tolerance(certified, improvement);
+        w.onset[1 + side].record(&w.envelope[side], w.envelope_scale[side], solved);
     }
-    for g in w.problem.linear_mut()[..n].iter_mut() {
-        *g = 0.0;
-    }
+    w.problem.linear_mut()[..n].fill(0.0);
     (
         (
             bounds[0].min(medial_at_optimum),
@@ -463,4 +566,88 @@ fn envelope(
         ),
         approximate,
     )
+}
+
+/// Whether a bound that improves on the optimum's F_M by `improvement` is within tolerance of
+/// the true extreme, whose improvement is at most `certified` (false for NaN or no
+/// certificate, `certified` = ∞).
+fn certified_within_tolerance(certified: f64, improvement: f64) -> bool {
+    certified - improvement
+        <= (ENVELOPE_RELATIVE_TOLERANCE * improvement).max(ENVELOPE_ABSOLUTE_TOLERANCE_N)
+}
+
+/// Where the segment from the optimum x* towards an envelope iterate y meets the cost budget.
+struct BudgetStep {
+    /// Fraction of the way from x* to y (may exceed 1 when the segment's extension stays
+    /// feasible and within budget).
+    theta: f64,
+    /// dF_M/dθ along the segment, N.
+    slope: f64,
+    /// cost(y) − cost*: the excess at θ = 1.
+    excess_at_end: f64,
+}
+
+/// The largest θ ≥ 0 for which x* + θ·(y − x*) is feasible for `p` and costs at most
+/// cost* + `budget` (cost = `p`'s quadratic part; the linear part is the envelope's tilt).
+/// `None` when y breaks an equality row (an iterate cut short before its working set held
+/// them), or the data is not finite.
+fn segment_to_budget(p: &QpProblem, optimum: &[f64], y: &[f64], budget: f64) -> Option<BudgetStep> {
+    let n = p.n();
+    let h = p.hessian_diag();
+    let (mut alpha, mut beta) = (0.0, 0.0);
+    let mut theta_max = f64::INFINITY;
+    for i in 0..n {
+        let d = y[i] - optimum[i];
+        alpha += h[i] * d * d;
+        beta += h[i] * optimum[i] * d;
+        if d < 0.0 && p.lower()[i].is_finite() {
+            theta_max = theta_max.min(((p.lower()[i] - optimum[i]) / d).max(0.0));
+        } else if d > 0.0 && p.upper()[i].is_finite() {
+            theta_max = theta_max.min(((p.upper()[i] - optimum[i]) / d).max(0.0));
+        }
+    }
+    for j in 0..p.m_eq() {
+        let row = p.eq_row(j);
+        let (residual, scale) = row[..n]
+            .iter()
+            .zip(y)
+            .fold((-p.b_eq()[j], 0.0f64), |(r, s), (a, v)| {
+                (r + a * v, s.max((a * v).abs()))
+            });
+        if residual.abs() > 1e-7 * scale.max(p.b_eq()[j].abs()).max(1.0) {
+            return None;
+        }
+    }
+    for j in 0..p.m_in() {
+        let row = p.in_row(j);
+        let mut slack = -p.b_in()[j];
+        let mut rate = 0.0;
+        for i in 0..n {
+            slack += row[i] * optimum[i];
+            rate += row[i] * (y[i] - optimum[i]);
+        }
+        if rate < 0.0 {
+            theta_max = theta_max.min((slack / -rate).max(0.0));
+        }
+    }
+    let slope: f64 = p.in_row(0)[..n]
+        .iter()
+        .zip(y.iter().zip(optimum))
+        .map(|(g, (yi, xi))| g * (yi - xi))
+        .sum();
+    if !(alpha.is_finite() && beta.is_finite() && slope.is_finite()) {
+        return None;
+    }
+    // cost* + θβ + ½θ²α = cost* + budget; β ≥ 0 at an optimum (d is a feasible direction).
+    let beta = beta.max(0.0);
+    let theta_budget = if alpha > 0.0 {
+        (-beta + (beta * beta + 2.0 * alpha * budget).sqrt()) / alpha
+    } else {
+        0.0
+    };
+    Some(BudgetStep {
+        theta: theta_budget.min(theta_max),
+        slope,
+        excess_at_end: beta + 0.5 * alpha,
+    })
 }

@@ -276,3 +276,98 @@ fn moving_the_contact_points_medially_lowers_the_first_peak_by_ftot_over_d() {
         "drop {drop:.1} vs {expected:.1}"
     );
 }
+
+#[test]
+fn the_warm_envelope_stays_inside_the_exact_one_and_meets_it_when_not_flagged() {
+    // The exact envelope (min and max F_M over cost ≤ (1+ε)·optimum) is a second-order cone
+    // program; Clarabel solves it from scratch at oracle tolerances. The warm envelope must
+    // never be wider than it (its bounds are feasible, within-budget activations), and where
+    // it is not flagged approximate it must be within its own tolerance (5 % of the bound's
+    // distance from the optimum, or 1 N) of it.
+    use genu_daemon::qp::clarabel::near_optimal_minimum;
+    use genu_daemon::qp::{ActiveSetSolver, QpStatus, Start};
+    use genu_daemon::static_opt::StaticOptimisation;
+
+    let rec = Recording::load(&data("vicon-walking/trial.toml")).unwrap();
+    let mut cfg = Config::default();
+    rec.manifest.apply_to(&mut cfg);
+    let epsilon = cfg.estimators.envelope_epsilon;
+    let model = cfg.load_muscle_model("", "<defaults>", None).unwrap();
+    let mut pipeline = genu_daemon::pipeline::Pipeline::with_model(&cfg, model.clone()).unwrap();
+    let mut statics = StaticOptimisation::new(&cfg, model).unwrap();
+    let geometry = *pipeline.contact_geometry();
+    let mut exact_solver = ActiveSetSolver::new();
+    let (mut checked, mut flagged, mut worst_outside, mut worst_unflagged) = (0, 0, 0.0f64, 0.0f64);
+    let mut leg_frames = 0usize;
+    for s in rec.samples() {
+        match s {
+            TrialSample::Kinematics(k) => pipeline.push_kinematics(&k),
+            TrialSample::Plates(f) => {
+                pipeline.process_plates(&f);
+                for leg in Leg::BOTH {
+                    let Some(input) = pipeline.last_static_inputs()[leg.index()] else {
+                        statics.leg_unloaded(leg);
+                        continue;
+                    };
+                    let solution = statics.solve_leg(leg, &input, &geometry, &mut || false);
+                    leg_frames += 1;
+                    // Every 13th leg-frame: about 800 checks spread over the whole trial.
+                    if !leg_frames.is_multiple_of(13) {
+                        continue;
+                    }
+                    let p = statics.problem(leg).clone();
+                    assert_eq!(
+                        exact_solver.solve(&p, Start::Cold, &mut || false),
+                        QpStatus::Optimal
+                    );
+                    let optimum = p.objective(exact_solver.x());
+                    let budget = (1.0 + epsilon) * optimum;
+                    let gradient = p.in_row(0).to_vec();
+                    let offset = -p.b_in()[0];
+                    let negated: Vec<f64> = gradient.iter().map(|g| -g).collect();
+                    let (Some(low), Some(high)) = (
+                        near_optimal_minimum(&p, &gradient, budget).unwrap(),
+                        near_optimal_minimum(&p, &negated, budget).unwrap(),
+                    ) else {
+                        panic!("the exact envelope did not solve at t = {}", f.t_ns);
+                    };
+                    let (exact_min, exact_max) = (low + offset, -high + offset);
+                    let (min, max) = solution.envelope_n;
+                    let medial = solution.contact.medial_n;
+                    // Clarabel's own accuracy at these tolerances, in newtons.
+                    let slack = 1e-6 * (1.0 + exact_max.abs());
+                    let outside = (exact_min - min).max(max - exact_max);
+                    worst_outside = worst_outside.max(outside);
+                    assert!(
+                        outside <= slack,
+                        "warm envelope [{min:.3}, {max:.3}] is outside the exact [{exact_min:.3}, {exact_max:.3}]"
+                    );
+                    assert!(min <= medial + 1e-9 && medial <= max + 1e-9);
+                    checked += 1;
+                    if solution.envelope_approximate {
+                        flagged += 1;
+                        continue;
+                    }
+                    for (bound, exact) in [(min, exact_min), (max, exact_max)] {
+                        let error = (bound - exact).abs();
+                        let allowed = (0.05 * (exact - medial).abs()).max(1.0) + slack;
+                        worst_unflagged = worst_unflagged.max(error / allowed);
+                        assert!(
+                            error <= allowed,
+                            "unflagged bound {bound:.3} vs exact {exact:.3} (optimum's F_M {medial:.3})"
+                        );
+                    }
+                }
+            }
+        }
+    }
+    eprintln!(
+        "envelope vs exact SOCP on {checked} leg-frames: {flagged} flagged approximate ({:.1} %); \
+         worst excursion outside {worst_outside:.2e} N; worst unflagged error {:.0} % of its tolerance",
+        100.0 * flagged as f64 / checked as f64,
+        100.0 * worst_unflagged
+    );
+    assert!(checked > 500, "{checked}");
+    // The flag is a warning, not the normal state.
+    assert!(flagged * 4 < checked, "{flagged} of {checked} flagged");
+}

@@ -1,7 +1,14 @@
 //! `genu bench qp`: the static-optimisation solvers on every stance frame of the bundled real
 //! trial, all in one run so their ratios are fair on a noisy machine: warm active set (the hot
 //! path), cold active set, a reused Clarabel solver (the fallback) and a fresh Clarabel solver
-//! per frame; plus the whole frame (muscles + QP + envelope + estimators) through the pipeline.
+//! per frame; one leg's static optimisation as the pipeline runs it (muscles + QP + envelope);
+//! and the whole frame (everything `Pipeline::process_plates` does) through the pipeline.
+//!
+//! The whole frame is timed over [`FRAME_PASSES`] identical passes of the trial (the pipeline
+//! is deterministic, so each pass does the same work on each frame). `frame_p99_us` is the
+//! first pass's; `frame_best_p99_us` takes each frame's fastest
+//! pass first, which removes what the machine did to us (preemption, interrupts, a build on
+//! the other core) and leaves what the frame costs.
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -14,10 +21,13 @@ use genu_daemon::config::Config;
 use genu_daemon::pipeline::Pipeline;
 use genu_daemon::qp::clarabel::ClarabelQp;
 use genu_daemon::qp::{ActiveSetSolver, QpStatus, Start};
-use genu_daemon::static_opt::StaticOptimisation;
+use genu_daemon::static_opt::{OnsetWarmStart, StaticOptimisation};
 use genu_schemas::Leg;
 
 use crate::cli::BenchQpArgs;
+
+/// Identical passes over the trial for the whole-frame timing.
+const FRAME_PASSES: usize = 3;
 
 struct Percentiles {
     median_us: f64,
@@ -55,37 +65,44 @@ pub fn run(args: BenchQpArgs) -> anyhow::Result<()> {
     let samples = recording.samples();
     let model = cfg.load_muscle_model("", "<defaults>", None)?;
     let mut pipeline = Pipeline::with_model(&cfg, model.clone())?;
-    let mut statics = StaticOptimisation::new(&cfg, model)?;
+    let mut statics = StaticOptimisation::new(&cfg, model.clone())?;
     let geometry = *pipeline.contact_geometry();
 
     let mut warm = [ActiveSetSolver::new(), ActiveSetSolver::new()];
+    // The same warm start across loadings as the pipeline's solver.
+    let mut onset = [OnsetWarmStart::default(); 2];
     let mut cold = ActiveSetSolver::new();
     let mut reused: [Option<ClarabelQp>; 2] = [None, None];
-    let (mut t_warm, mut t_cold, mut t_reused, mut t_fresh, mut t_frame) =
+    let (mut t_warm, mut t_cold, mut t_reused, mut t_fresh, mut t_leg) =
         (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let mut warm_iterations = 0u64;
     let mut max_diff = 0.0f64;
     let mut failures = 0u64;
+    let mut envelope_approximate = 0u64;
     let never = &mut || false;
     for s in &samples {
         match s {
             TrialSample::Kinematics(k) => pipeline.push_kinematics(k),
             TrialSample::Plates(f) => {
-                let start = Instant::now();
-                let out = pipeline.process_plates(f);
-                t_frame.push(start.elapsed().as_nanos() as u64);
-                std::hint::black_box(out);
+                pipeline.process_plates(f);
                 for leg in Leg::BOTH {
-                    let Some(input) = pipeline.last_static_inputs()[leg.index()] else {
+                    let i = leg.index();
+                    let Some(input) = pipeline.last_static_inputs()[i] else {
+                        statics.leg_unloaded(leg);
+                        onset[i].unloaded();
                         continue;
                     };
-                    statics.fill_problem(leg, &input, &geometry);
+                    let start = Instant::now();
+                    let solution = statics.solve_leg(leg, &input, &geometry, never);
+                    t_leg.push(start.elapsed().as_nanos() as u64);
+                    envelope_approximate += u64::from(solution.envelope_approximate);
                     let p = statics.problem(leg);
-                    let i = leg.index();
 
+                    onset[i].prepare(&mut warm[i]);
                     let start = Instant::now();
                     let status = warm[i].solve(p, Start::Warm, never);
                     t_warm.push(start.elapsed().as_nanos() as u64);
+                    onset[i].record(&warm[i], 0.0, status == QpStatus::Optimal);
                     warm_iterations += warm[i].iterations() as u64;
                     if status != QpStatus::Optimal {
                         failures += 1;
@@ -117,12 +134,41 @@ pub fn run(args: BenchQpArgs) -> anyhow::Result<()> {
             }
         }
     }
+    // The whole frame, with nothing else between frames (the solver loop above would evict
+    // the pipeline's data from the caches before every frame).
+    let mut t_frame: Vec<u64> = Vec::new();
+    let mut t_frame_best: Vec<u64> = Vec::new();
+    for pass in 0..FRAME_PASSES {
+        let mut pipeline = Pipeline::with_model(&cfg, model.clone())?;
+        let mut k = 0;
+        for s in &samples {
+            match s {
+                TrialSample::Kinematics(f) => pipeline.push_kinematics(f),
+                TrialSample::Plates(f) => {
+                    let start = Instant::now();
+                    let out = pipeline.process_plates(f);
+                    let ns = start.elapsed().as_nanos() as u64;
+                    std::hint::black_box(out);
+                    if pass == 0 {
+                        t_frame.push(ns);
+                        t_frame_best.push(ns);
+                    } else if let Some(best) = t_frame_best.get_mut(k) {
+                        *best = (*best).min(ns);
+                    }
+                    k += 1;
+                }
+            }
+        }
+    }
     let frames = t_warm.len();
     let w = percentiles(&mut t_warm);
     let c = percentiles(&mut t_cold);
     let r = percentiles(&mut t_reused);
     let f = percentiles(&mut t_fresh);
     let whole = percentiles(&mut t_frame);
+    let whole_best = percentiles(&mut t_frame_best);
+    let leg = percentiles(&mut t_leg);
+    let approximate_fraction = envelope_approximate as f64 / t_leg.len().max(1) as f64;
     let report = serde_json::json!({
         "trial": recording.manifest.trial.name,
         "frames": frames,
@@ -136,8 +182,13 @@ pub fn run(args: BenchQpArgs) -> anyhow::Result<()> {
         "clarabel_fresh_median_us": f.median_us,
         "clarabel_fresh_p99_us": f.p99_us,
         "clarabel_over_warm_median": if w.median_us > 0.0 { r.median_us / w.median_us } else { 0.0 },
+        "static_opt_leg_median_us": leg.median_us,
+        "static_opt_leg_p99_us": leg.p99_us,
+        "envelope_approximate_fraction": approximate_fraction,
         "frame_median_us": whole.median_us,
         "frame_p99_us": whole.p99_us,
+        "frame_best_median_us": whole_best.median_us,
+        "frame_best_p99_us": whole_best.p99_us,
         "max_abs_diff_vs_clarabel": max_diff,
         "warm_failures": failures,
         "optimised_build": !cfg!(debug_assertions),
@@ -171,8 +222,18 @@ pub fn run(args: BenchQpArgs) -> anyhow::Result<()> {
             f.median_us, f.p99_us
         );
         println!(
+            "  static opt, one leg  median {:8.2} µs  p99 {:8.2} µs  (muscles + QP + envelope; envelope approximate on {:.1} %)",
+            leg.median_us,
+            leg.p99_us,
+            100.0 * approximate_fraction
+        );
+        println!(
             "  whole frame          median {:8.2} µs  p99 {:8.2} µs",
             whole.median_us, whole.p99_us
+        );
+        println!(
+            "  whole frame, best of {FRAME_PASSES} median {:8.2} µs  p99 {:8.2} µs",
+            whole_best.median_us, whole_best.p99_us
         );
         println!(
             "  Clarabel/warm median ratio {:.0}×; max |Δa| vs Clarabel {:.2e}; warm failures {failures}",

@@ -459,6 +459,110 @@ impl ClarabelQp {
     }
 }
 
+/// The exact extreme of a linear function over the near-optimal set of `p`: the minimum of
+/// `direction·x` over every `x` satisfying `p`'s constraints with objective
+/// `½xᵀHx + gᵀx ≤ cost_budget` (negate `direction` for the maximum). This is the envelope of
+/// DESIGN §5.9 computed without any approximation, as a second-order cone program: the cost
+/// condition is `‖√h ⊙ (x + g/h)‖₂ ≤ √(2·cost_budget + Σ gᵢ²/hᵢ)`. It builds a fresh Clarabel
+/// solver at oracle tolerances, so it allocates and takes milliseconds: it is the reference
+/// that the hot path's warm envelope (`static_opt`) is tested against, not a hot-path tool.
+/// `None` when Clarabel does not reach `Solved` (e.g. the budget is below the optimum).
+pub fn near_optimal_minimum(
+    p: &QpProblem,
+    direction: &[f64],
+    cost_budget: f64,
+) -> Result<Option<f64>, ClarabelQpError> {
+    p.validate()?;
+    let (n, m_eq, m_in) = (p.n(), p.m_eq(), p.m_in());
+    if direction.len() != n {
+        return Err(ClarabelQpError::PatternMismatch {
+            n: direction.len(),
+            m_eq,
+            m_in,
+            finite_bounds: 0,
+        });
+    }
+    let (mut rows, mut cols, mut values, mut b) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let mut push = |r: usize, c: usize, v: f64| {
+        rows.push(r);
+        cols.push(c);
+        values.push(v);
+    };
+    for j in 0..m_eq {
+        for i in 0..n {
+            push(j, i, p.eq_row(j)[i]);
+        }
+        b.push(p.b_eq()[j]);
+    }
+    for j in 0..m_in {
+        for i in 0..n {
+            push(m_eq + j, i, -p.in_row(j)[i]);
+        }
+        b.push(-p.b_in()[j]);
+    }
+    for i in 0..n {
+        if p.lower()[i].is_finite() {
+            push(b.len(), i, -1.0);
+            b.push(-p.lower()[i]);
+        }
+        if p.upper()[i].is_finite() {
+            push(b.len(), i, 1.0);
+            b.push(p.upper()[i]);
+        }
+    }
+    let nonnegative_rows = b.len() - m_eq;
+    let completed: f64 = (0..n)
+        .map(|i| p.linear()[i] * p.linear()[i] / p.hessian_diag()[i])
+        .sum();
+    let radius_sq = 2.0 * cost_budget + completed;
+    if radius_sq.is_nan() || radius_sq < 0.0 {
+        return Ok(None);
+    }
+    b.push(radius_sq.sqrt());
+    for i in 0..n {
+        let root = p.hessian_diag()[i].sqrt();
+        push(b.len(), i, -root);
+        b.push(p.linear()[i] / root);
+    }
+    let m = b.len();
+    let a_matrix = CscMatrix::new_from_triplets(m, n, rows, cols, values);
+    let p_matrix = CscMatrix::zeros((n, n));
+    let mut cones = Vec::with_capacity(3);
+    if m_eq > 0 {
+        cones.push(SupportedConeT::ZeroConeT(m_eq));
+    }
+    if nonnegative_rows > 0 {
+        cones.push(SupportedConeT::NonnegativeConeT(nonnegative_rows));
+    }
+    cones.push(SupportedConeT::SecondOrderConeT(n + 1));
+    // Tolerances one to two decades looser than the QP oracle's: at 1e-12 (and at a 1e-10
+    // feasibility tolerance) this conic problem ends `AlmostSolved` on some of the bundled
+    // trial's frames, while these are still far below the envelope's own tolerance (5 %, 1 N).
+    let settings = DefaultSettingsBuilder::default()
+        .verbose(false)
+        .presolve_enable(false)
+        .iterative_refinement_enable(true)
+        .tol_gap_abs(1e-10)
+        .tol_gap_rel(1e-10)
+        .tol_feas(1e-9)
+        .max_iter(500)
+        .build()
+        .map_err(|e| ClarabelQpError::Settings(e.to_string()))?;
+    // The objective in units of its largest coefficient (newtons per activation here, so
+    // hundreds), which keeps the gap tolerances meaningful.
+    let scale = direction
+        .iter()
+        .fold(0.0f64, |m, d| m.max(d.abs()))
+        .max(f64::MIN_POSITIVE);
+    let scaled: Vec<f64> = direction.iter().map(|d| d / scale).collect();
+    let mut solver = DefaultSolver::new(&p_matrix, &scaled, &a_matrix, &b, &cones, settings)?;
+    solver.solve();
+    Ok(match solver.solution.status {
+        SolverStatus::Solved => Some(solver.solution.obj_val * scale),
+        _ => None,
+    })
+}
+
 /// Clarabel's status as a [`QpStatus`]. `AlmostSolved` (reduced accuracy, still within
 /// Clarabel's reduced tolerances) counts as `Optimal`; callers that need full accuracy check
 /// [`ClarabelQp::clarabel_status`].
@@ -491,6 +595,31 @@ mod tests {
         a.iter()
             .zip(b)
             .fold(0.0_f64, |m, (x, y)| m.max((x - y).abs()))
+    }
+
+    #[test]
+    fn near_optimal_minimum_matches_the_closed_form() {
+        // min x₀ over ½(x₀² + x₁²) ≤ B with x₀ + x₁ = 1: on the line x = (s, 1 − s) the cost
+        // is ½(s² + (1 − s)²) ≤ B, so the least s is ½ − √(B − ¼).
+        let mut p = QpProblem::new(2, 1, 0).unwrap();
+        p.eq_row_mut(0).copy_from_slice(&[1.0, 1.0]);
+        p.b_eq_mut()[0] = 1.0;
+        let budget = 1.0;
+        let low = near_optimal_minimum(&p, &[1.0, 0.0], budget)
+            .unwrap()
+            .unwrap();
+        assert!(
+            (low - (0.5 - (budget - 0.25f64).sqrt())).abs() < 1e-7,
+            "{low}"
+        );
+        // Below the optimum's cost (¼) nothing is feasible.
+        assert_eq!(near_optimal_minimum(&p, &[1.0, 0.0], 0.2).unwrap(), None);
+        // A bound cuts it: x₀ ≥ 0.
+        p.set_bounds(0, 0.0, f64::INFINITY);
+        let low = near_optimal_minimum(&p, &[1.0, 0.0], budget)
+            .unwrap()
+            .unwrap();
+        assert!(low.abs() < 1e-7, "{low}");
     }
 
     #[test]
