@@ -250,6 +250,24 @@ fn a_sleeping_subscriber_does_not_slow_genud() {
     let before = d.status();
     let with_sleeper = p99(&d);
     let after = d.status();
+    // What the sleeper holds: every leg solved warm reports its solve time on genud's clock.
+    let mut solved = 0;
+    while let Some(frame) = sleeper.receive_with(|f| *f).unwrap() {
+        for leg in frame.legs {
+            if leg.solver.status == flags::SOLVER_WARM {
+                assert!(
+                    leg.solver.solve_ns > 0 && leg.solver.solve_ns < 100_000_000,
+                    "{:?}",
+                    leg.solver
+                );
+                solved += 1;
+            }
+        }
+    }
+    assert!(
+        solved > 100,
+        "{solved} warm-solved legs in the sleeper's queue"
+    );
     drop(sleeper);
 
     let in_delta = after["frames_in"].as_u64().unwrap() - before["frames_in"].as_u64().unwrap();

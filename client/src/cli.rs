@@ -48,9 +48,14 @@ pub struct BenchQpArgs {
     /// clarabel_fresh_median_us, clarabel_fresh_p99_us, clarabel_over_warm_median,
     /// static_opt_leg_median_us, static_opt_leg_p99_us, envelope_approximate_fraction,
     /// frame_median_us, frame_p99_us, frame_best_median_us, frame_best_p99_us (each frame's
-    /// fastest of 3 identical passes), max_abs_diff_vs_clarabel, warm_failures, optimised_build.
+    /// fastest of 5 identical passes), frame_pace_us, max_abs_diff_vs_clarabel, warm_failures,
+    /// optimised_build.
     #[arg(long)]
     pub json: bool,
+    /// Idle this many µs before each whole-frame timing, as live genud idles between plate
+    /// frames (e.g. 900 at 1 kHz). Default: frames back to back.
+    #[arg(long, value_name = "N")]
+    pub pace_us: Option<u64>,
     /// Trial manifest (default: the bundled data/vicon-walking/trial.toml).
     #[arg(long, value_name = "TRIAL.toml")]
     pub trial: Option<PathBuf>,

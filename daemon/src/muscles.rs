@@ -200,11 +200,22 @@ struct RawCheckMuscle {
 
 // ---------------------------------------------------------------- the loaded model
 
-/// A fitted quantity: Σ coefficient · monomial, over the model's monomial table.
-#[derive(Debug, Clone, PartialEq)]
+/// A fitted quantity: Σ coefficient · monomial over the model's monomial table, stored as a
+/// range of its leg's [`Terms`].
+#[derive(Debug, Clone, Copy, PartialEq)]
 struct Fitted {
-    /// (index into the monomial table, coefficient).
-    terms: Vec<(u16, f64)>,
+    start: u32,
+    end: u32,
+}
+
+/// Every fitted term of one leg, contiguous and in evaluation order: a leg is evaluated by
+/// streaming through two flat arrays (about 20 kB for gait2392) instead of chasing one
+/// allocation per fitted quantity.
+#[derive(Debug, Clone, Default, PartialEq)]
+struct Terms {
+    /// Index of each term's monomial in the monomial table.
+    monomial: Vec<u16>,
+    coefficient: Vec<f64>,
 }
 
 impl Fitted {
@@ -213,17 +224,25 @@ impl Fitted {
     /// leg, the largest single cost of a frame; four sums let the adds overlap. The
     /// summation order is fixed, so the result is still deterministic.
     #[inline]
-    fn eval(&self, monomials: &[f64]) -> f64 {
-        let term = |&(i, c): &(u16, f64)| c * monomials.get(usize::from(i)).copied().unwrap_or(0.0);
+    fn eval(&self, terms: &Terms, monomials: &[f64]) -> f64 {
+        let range = self.start as usize..self.end as usize;
+        let (Some(index), Some(coefficient)) = (
+            terms.monomial.get(range.clone()),
+            terms.coefficient.get(range),
+        ) else {
+            return f64::NAN;
+        };
+        let term = |i: &u16, c: &f64| c * monomials.get(usize::from(*i)).copied().unwrap_or(0.0);
         let mut sums = [0.0; 4];
-        let mut chunks = self.terms.chunks_exact(4);
-        for chunk in &mut chunks {
-            for (s, t) in sums.iter_mut().zip(chunk) {
-                *s += term(t);
+        let (i4, c4) = (index.chunks_exact(4), coefficient.chunks_exact(4));
+        let (i_rest, c_rest) = (i4.remainder(), c4.remainder());
+        for (i, c) in i4.zip(c4) {
+            for lane in 0..4 {
+                sums[lane] += term(&i[lane], &c[lane]);
             }
         }
-        for (s, t) in sums.iter_mut().zip(chunks.remainder()) {
-            *s += term(t);
+        for (lane, (i, c)) in i_rest.iter().zip(c_rest).enumerate() {
+            sums[lane] += term(i, c);
         }
         (sums[0] + sums[1]) + (sums[2] + sums[3])
     }
@@ -395,6 +414,8 @@ struct MonomialStep {
 #[derive(Debug, Clone, PartialEq)]
 pub struct MuscleModel {
     legs: [Vec<Muscle>; 2],
+    /// The fitted terms of each leg's muscles.
+    terms: [Terms; 2],
     segments: [SegmentLengths; 2],
     center: [f64; 5],
     half_range: [f64; 5],
@@ -525,6 +546,7 @@ impl MuscleModel {
         let mut table = MonomialTable::new();
         let mut normalisation: [Option<(f64, f64)>; 5] = [None; 5];
         let mut legs: [Vec<Muscle>; 2] = [Vec::new(), Vec::new()];
+        let mut terms: [Terms; 2] = Default::default();
         for m in &raw.muscles {
             let what = |field: &str| format!("muscle {}: {field}", m.name);
             let leg = leg_from(&m.leg).ok_or_else(|| {
@@ -549,8 +571,14 @@ impl MuscleModel {
                 return Err(bad(&what("crosses"), "crosses no coordinate".into()));
             }
             let mut convert = |field: &str, p: &RawPoly| -> Result<Fitted, ModelError> {
-                convert_poly(p, crosses_mask, &mut normalisation, &mut table)
-                    .map_err(|msg| bad(&what(field), msg))
+                convert_poly(
+                    p,
+                    crosses_mask,
+                    &mut normalisation,
+                    &mut table,
+                    &mut terms[leg.index()],
+                )
+                .map_err(|msg| bad(&what(field), msg))
             };
             let mut moment_arms: [Option<Fitted>; 5] = Default::default();
             for (coord, poly) in &m.moment_arms {
@@ -668,6 +696,7 @@ impl MuscleModel {
 
         Ok(MuscleModel {
             legs,
+            terms,
             segments,
             center,
             half_range,
@@ -752,13 +781,14 @@ impl MuscleModel {
         let monomials = &monomials[..self.steps.len()];
 
         let muscles = &self.legs[leg.index()];
+        let terms = &self.terms[leg.index()];
         out.count = muscles.len();
         for (m, s) in muscles.iter().zip(out.states.iter_mut()) {
             s.max_isometric_force_n = m.max_isometric_force_n;
             for j in 0..5 {
                 s.moment_arms_m[j] = match &m.moment_arms[j] {
                     _ if selected.coordinates & (1 << j) == 0 => f64::NAN,
-                    Some(f) => f.eval(monomials) * scaling.moment_arm[j],
+                    Some(f) => f.eval(terms, monomials) * scaling.moment_arm[j],
                     None => 0.0,
                 };
             }
@@ -769,12 +799,12 @@ impl MuscleModel {
             ) = match &m.knee_line {
                 Some(k) => (
                     if with_offset {
-                        k.medial_offset.eval(monomials) * scaling.offset
+                        k.medial_offset.eval(terms, monomials) * scaling.offset
                     } else {
                         f64::NAN
                     },
-                    k.axial_cosine.eval(monomials),
-                    k.frontal_moment_arm.eval(monomials) * scaling.offset,
+                    k.axial_cosine.eval(terms, monomials),
+                    k.frontal_moment_arm.eval(terms, monomials) * scaling.offset,
                 ),
                 None if with_offset => (0.0, 0.0, 0.0),
                 None => (f64::NAN, 0.0, 0.0),
@@ -825,6 +855,7 @@ fn convert_poly(
     crosses_mask: u8,
     normalisation: &mut [Option<(f64, f64)>; 5],
     table: &mut MonomialTable,
+    terms: &mut Terms,
 ) -> Result<Fitted, String> {
     let n = p.vars.len();
     if p.center.len() != n || p.half_range.len() != n {
@@ -867,7 +898,7 @@ fn convert_poly(
         }
         var_index.push(j);
     }
-    let mut terms = Vec::with_capacity(p.coefficients.len());
+    let mut converted = Vec::with_capacity(p.coefficients.len());
     for (row, &coef) in p.exponents.iter().zip(p.coefficients.iter()) {
         if row.len() != n {
             return Err(format!(
@@ -886,9 +917,16 @@ fn convert_poly(
         for (k, &j) in var_index.iter().enumerate() {
             e[j] = row[k];
         }
-        terms.push((table.intern(e)?, coef));
+        converted.push((table.intern(e)?, coef));
     }
-    Ok(Fitted { terms })
+    let too_many = || format!("more than {} fitted terms in one leg", u32::MAX);
+    let start = u32::try_from(terms.monomial.len()).map_err(|_| too_many())?;
+    for (i, c) in converted {
+        terms.monomial.push(i);
+        terms.coefficient.push(c);
+    }
+    let end = u32::try_from(terms.monomial.len()).map_err(|_| too_many())?;
+    Ok(Fitted { start, end })
 }
 
 #[cfg(test)]

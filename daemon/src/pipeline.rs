@@ -28,6 +28,31 @@ use crate::qp::QpError;
 use crate::static_opt::{LegLoadInput, SolvePath, StaticOptimisation};
 use crate::validate::{self, PlateBounds, PlateLimits, SequenceTracker};
 
+/// Time as the shell sees it during one frame. The pipeline reads no clock of its own: live,
+/// genud's clock bounds the solvers and times them; offline and in tests, [`NoClock`].
+pub trait FrameClock {
+    /// True once the frame's budget is spent: the solvers stop and fall back. Polled between
+    /// working-set changes.
+    fn budget_spent(&mut self) -> bool;
+    /// Monotonic time, ns, used only to report each leg's `solve_ns`.
+    fn now_ns(&mut self) -> u64;
+}
+
+/// No budget and no clock: nothing stops early, and `solve_ns` is 0. Keeps the output a pure
+/// function of the input (offline analysis, tests).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct NoClock;
+
+impl FrameClock for NoClock {
+    fn budget_spent(&mut self) -> bool {
+        false
+    }
+
+    fn now_ns(&mut self) -> u64 {
+        0
+    }
+}
+
 /// Bits that describe a bad input frame (counted as `rejected`).
 const INPUT_FAULTS: u32 = flags::NON_FINITE
     | flags::FORCE_RANGE
@@ -294,15 +319,16 @@ impl Pipeline {
     /// Processes one plate frame into exactly one knee-load frame, with no time limit
     /// (offline analysis, tests).
     pub fn process_plates(&mut self, input: &ForcePlateFrame) -> PlateOutput {
-        self.process_plates_within(input, &mut || false)
+        self.process_plates_within(input, &mut NoClock)
     }
 
-    /// Processes one plate frame; the static-optimisation solvers stop and fall back as soon
-    /// as `should_stop` says the frame's budget is spent (the live shell's clock check).
+    /// Processes one plate frame under the shell's `clock`: the static-optimisation solvers
+    /// stop and fall back as soon as it says the frame's budget is spent, and each leg's
+    /// `solve_ns` is measured on it.
     pub fn process_plates_within(
         &mut self,
         input: &ForcePlateFrame,
-        should_stop: &mut dyn FnMut() -> bool,
+        clock: &mut dyn FrameClock,
     ) -> PlateOutput {
         self.counters.frames_in += 1;
         let previous_t = self.sequence.last_t_ns();
@@ -457,13 +483,14 @@ impl Pipeline {
                     };
                     self.last_static_inputs[i] = Some(input);
                     solved = true;
+                    let started_ns = clock.now_ns();
                     let so = self
                         .statics
-                        .solve_leg(leg, &input, &self.geometry, should_stop);
+                        .solve_leg(leg, &input, &self.geometry, &mut || clock.budget_spent());
                     out.solver = SolverReport {
                         status: so.path.code(),
                         iterations: so.iterations,
-                        solve_ns: 0,
+                        solve_ns: clock.now_ns().saturating_sub(started_ns),
                     };
                     if so.path != SolvePath::Warm {
                         quality |= flags::SOLVER_FALLBACK;

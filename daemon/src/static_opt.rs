@@ -354,6 +354,8 @@ impl StaticOptimisation {
         for g in w.problem.linear_mut().iter_mut() {
             *g = 0.0;
         }
+        // The main solve and up to four envelope solves share these rows.
+        w.problem.precompute();
         clamped
     }
 

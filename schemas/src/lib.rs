@@ -193,8 +193,9 @@ pub struct SolverReport {
     pub status: u32,
     /// Active-set iterations used (0 when not run).
     pub iterations: u32,
-    /// Wall time of the solve, ns. 0: the pure pipeline reads no clock; `genu bench qp` and
-    /// `DaemonStatus` latency measure it instead.
+    /// Wall time of this leg's static optimisation (muscles, QP and envelope), ns, on genud's
+    /// monotonic clock. 0 where no clock is given (`genu analyze`, offline tests) or nothing
+    /// was solved.
     pub solve_ns: u64,
 }
 

@@ -8,7 +8,9 @@
 //! is deterministic, so each pass does the same work on each frame). `frame_p99_us` is the
 //! first pass's; `frame_best_p99_us` takes each frame's fastest
 //! pass first, which removes what the machine did to us (preemption, interrupts, a build on
-//! the other core) and leaves what the frame costs.
+//! the other core) and leaves what the frame costs. `--pace-us N` idles N µs before each
+//! timed frame, as a live daemon idles between plate frames: caches and the core's power state
+//! cool down in between, and each frame costs more (about twice, on the development VM).
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -27,7 +29,7 @@ use genu_schemas::Leg;
 use crate::cli::BenchQpArgs;
 
 /// Identical passes over the trial for the whole-frame timing.
-const FRAME_PASSES: usize = 3;
+const FRAME_PASSES: usize = 5;
 
 struct Percentiles {
     median_us: f64,
@@ -138,6 +140,7 @@ pub fn run(args: BenchQpArgs) -> anyhow::Result<()> {
     // the pipeline's data from the caches before every frame).
     let mut t_frame: Vec<u64> = Vec::new();
     let mut t_frame_best: Vec<u64> = Vec::new();
+    let pace = args.pace_us.map(std::time::Duration::from_micros);
     for pass in 0..FRAME_PASSES {
         let mut pipeline = Pipeline::with_model(&cfg, model.clone())?;
         let mut k = 0;
@@ -145,6 +148,9 @@ pub fn run(args: BenchQpArgs) -> anyhow::Result<()> {
             match s {
                 TrialSample::Kinematics(f) => pipeline.push_kinematics(f),
                 TrialSample::Plates(f) => {
+                    if let Some(idle) = pace {
+                        std::thread::sleep(idle);
+                    }
                     let start = Instant::now();
                     let out = pipeline.process_plates(f);
                     let ns = start.elapsed().as_nanos() as u64;
@@ -189,6 +195,7 @@ pub fn run(args: BenchQpArgs) -> anyhow::Result<()> {
         "frame_p99_us": whole.p99_us,
         "frame_best_median_us": whole_best.median_us,
         "frame_best_p99_us": whole_best.p99_us,
+        "frame_pace_us": args.pace_us.unwrap_or(0),
         "max_abs_diff_vs_clarabel": max_diff,
         "warm_failures": failures,
         "optimised_build": !cfg!(debug_assertions),

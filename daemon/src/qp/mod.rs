@@ -196,6 +196,72 @@ pub struct QpProblem {
     b_in: [f64; MAX_IN],
     lower: [f64; MAX_VARS],
     upper: [f64; MAX_VARS],
+    /// Changes whenever anything but the linear cost may have changed (every mutable
+    /// accessor except [`linear_mut`](Self::linear_mut) takes a fresh value), so a solver can
+    /// keep its per-problem data (row norms, pivot scales, checks) across solves that differ
+    /// only in g, as the envelope's do.
+    revision: u64,
+    /// Data derived from everything but g, valid while `derived.revision == revision`
+    /// ([`QpProblem::precompute`]).
+    derived: Derived,
+}
+
+/// What a solve needs from a problem besides its entries, and does not change with g: 1/hᵢ,
+/// row norms and Schur pivot scales, and whether the data is usable. Computed once per
+/// problem revision, by [`QpProblem::precompute`] (then shared by every solver of that
+/// problem) or by the solver itself.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Derived {
+    /// The problem revision this was computed for (0: none).
+    revision: u64,
+    /// The scalar conditions of [`QpProblem::validate`] hold for h and the bounds, and every
+    /// row and right-hand side is finite (checked through the pivot scales, which are not
+    /// finite if any entry is, or if an entry's square overflows).
+    usable: bool,
+    inverse_hessian: [f64; MAX_VARS],
+    /// ‖aⱼ‖₂ of each general row.
+    row_norm: [f64; MAX_ROWS],
+    /// Σᵢ aⱼᵢ²/hᵢ over all variables: the scale of row j's Schur pivot.
+    row_scale_sq: [f64; MAX_ROWS],
+}
+
+impl Derived {
+    const NONE: Derived = Derived {
+        revision: 0,
+        usable: false,
+        inverse_hessian: [0.0; MAX_VARS],
+        row_norm: [0.0; MAX_ROWS],
+        row_scale_sq: [0.0; MAX_ROWS],
+    };
+
+    fn compute(&mut self, p: &QpProblem) {
+        let n = p.n;
+        let mut usable = true;
+        for i in 0..n {
+            let (h, lower, upper) = (p.hessian_diag[i], p.lower[i], p.upper[i]);
+            usable &= (h > 0.0)
+                & h.is_finite()
+                & (lower <= upper)
+                & (lower < f64::INFINITY)
+                & (upper > f64::NEG_INFINITY);
+            self.inverse_hessian[i] = 1.0 / h;
+        }
+        for j in 0..p.m_eq + p.m_in {
+            let (squares, weighted) =
+                squares_and_weighted_squares(p.row(j), &self.inverse_hessian[..n]);
+            usable &= weighted.is_finite() & p.row_rhs(j).is_finite();
+            self.row_norm[j] = squares.sqrt();
+            self.row_scale_sq[j] = weighted;
+        }
+        self.usable = usable;
+        self.revision = p.revision;
+    }
+}
+
+/// A process-wide fresh [`QpProblem`] revision (never 0).
+fn next_revision() -> u64 {
+    static NEXT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
+    NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed)
 }
 
 impl QpProblem {
@@ -225,6 +291,8 @@ impl QpProblem {
             b_in: [0.0; MAX_IN],
             lower: [f64::NEG_INFINITY; MAX_VARS],
             upper: [f64::INFINITY; MAX_VARS],
+            revision: next_revision(),
+            derived: Derived::NONE,
         })
     }
 
@@ -250,6 +318,7 @@ impl QpProblem {
 
     /// Mutable Hessian diagonal h (length n).
     pub fn hessian_diag_mut(&mut self) -> &mut [f64] {
+        self.revision = next_revision();
         &mut self.hessian_diag[..self.n]
     }
 
@@ -278,6 +347,7 @@ impl QpProblem {
     /// If `j ≥ m_eq`.
     pub fn eq_row_mut(&mut self, j: usize) -> &mut [f64] {
         assert!(j < self.m_eq, "equality row {j} of {}", self.m_eq);
+        self.revision = next_revision();
         &mut self.a_eq[j][..self.n]
     }
 
@@ -288,6 +358,7 @@ impl QpProblem {
 
     /// Mutable equality right-hand side b_eq (length m_eq).
     pub fn b_eq_mut(&mut self) -> &mut [f64] {
+        self.revision = next_revision();
         &mut self.b_eq[..self.m_eq]
     }
 
@@ -306,6 +377,7 @@ impl QpProblem {
     /// If `j ≥ m_in`.
     pub fn in_row_mut(&mut self, j: usize) -> &mut [f64] {
         assert!(j < self.m_in, "inequality row {j} of {}", self.m_in);
+        self.revision = next_revision();
         &mut self.a_in[j][..self.n]
     }
 
@@ -316,6 +388,7 @@ impl QpProblem {
 
     /// Mutable inequality right-hand side b_in (length m_in).
     pub fn b_in_mut(&mut self) -> &mut [f64] {
+        self.revision = next_revision();
         &mut self.b_in[..self.m_in]
     }
 
@@ -326,6 +399,7 @@ impl QpProblem {
 
     /// Mutable lower bounds (length n; −∞ for none).
     pub fn lower_mut(&mut self) -> &mut [f64] {
+        self.revision = next_revision();
         &mut self.lower[..self.n]
     }
 
@@ -336,6 +410,7 @@ impl QpProblem {
 
     /// Mutable upper bounds (length n; +∞ for none).
     pub fn upper_mut(&mut self) -> &mut [f64] {
+        self.revision = next_revision();
         &mut self.upper[..self.n]
     }
 
@@ -345,8 +420,20 @@ impl QpProblem {
     /// If `i ≥ n`.
     pub fn set_bounds(&mut self, i: usize, lower: f64, upper: f64) {
         assert!(i < self.n, "variable {i} of {}", self.n);
+        self.revision = next_revision();
         self.lower[i] = lower;
         self.upper[i] = upper;
+    }
+
+    /// Computes once what every solve of this problem needs and that does not depend on g
+    /// (1/h, row norms and scales, the data checks), for all solvers to share until the next
+    /// change other than to g. Optional: a solver computes it for itself when it is missing
+    /// or stale. Worth calling when several solvers solve the same rows with different g, as
+    /// the static optimisation and its envelope do on every frame.
+    pub fn precompute(&mut self) {
+        let mut derived = self.derived;
+        derived.compute(self);
+        self.derived = derived;
     }
 
     /// The objective Σ ½·hᵢ·xᵢ² + gᵢ·xᵢ at `x` (its first n entries).
@@ -679,19 +766,13 @@ pub struct ActiveSetSolver {
     objective: f64,
 
     // Per-solve data derived from the problem.
-    /// The h that `inverse_hessian` was computed from (weights rarely change, so the n
-    /// divisions are skipped when h is unchanged).
-    hessian_seen: [f64; MAX_VARS],
-    inverse_hessian: [f64; MAX_VARS],
+    /// 1/h, row norms and scales for the problem revision being solved.
+    derived: Derived,
     /// 1/hᵢ for free variables, 0 for fixed ones: the diagonal of H_F⁻¹ padded with zeros.
     free_weight: [f64; MAX_VARS],
     /// 1 for fixed variables, 0 for free ones (with `free_weight`, makes the per-variable
     /// loops of the subproblem solve branch-free).
     fixed_mask: [f64; MAX_VARS],
-    /// ‖aⱼ‖₂ of each general row.
-    row_norm: [f64; MAX_ROWS],
-    /// Σᵢ aⱼᵢ²/hᵢ over all variables: the scale of row j's Schur pivot.
-    row_scale_sq: [f64; MAX_ROWS],
 
     // The Schur system.
     /// G = A·H_F⁻¹·Aᵀ; entry (j, k) is valid when rows j and k are both in `gram_rows`.
@@ -740,12 +821,9 @@ impl ActiveSetSolver {
             status: QpStatus::Singular,
             iterations: 0,
             objective: 0.0,
-            hessian_seen: [f64::NAN; MAX_VARS],
-            inverse_hessian: [0.0; MAX_VARS],
+            derived: Derived::NONE,
             free_weight: [0.0; MAX_VARS],
             fixed_mask: [0.0; MAX_VARS],
-            row_norm: [0.0; MAX_ROWS],
-            row_scale_sq: [0.0; MAX_ROWS],
             gram: [[0.0; MAX_ROWS]; MAX_ROWS],
             gram_rows: [false; MAX_ROWS],
             gram_updated: false,
@@ -945,36 +1023,18 @@ impl ActiveSetSolver {
         self.row_in_working_set[p.m_eq + p.m_in..].fill(false);
     }
 
-    /// Per-solve data: 1/hᵢ, row norms and pivot scales. Also checks, without a separate
-    /// pass, that the data is usable: the scalar conditions of [`QpProblem::validate`]
-    /// directly, and the rows through their pivot scales Σ aⱼᵢ²/hᵢ, which are not finite if
-    /// any entry is not (or is so large that its square overflows).
+    /// Makes the per-problem data current (the problem's own [`QpProblem::precompute`]d copy
+    /// when it has one, else computed here) and says whether the data is usable: the
+    /// conditions of [`QpProblem::validate`], without a separate pass.
     fn prepare(&mut self, p: &QpProblem) -> bool {
-        let n = p.n;
-        let mut usable = true;
-        for i in 0..n {
-            let (h, lower, upper) = (p.hessian_diag[i], p.lower[i], p.upper[i]);
-            usable &= (h > 0.0)
-                & h.is_finite()
-                & p.linear[i].is_finite()
-                & (lower <= upper)
-                & (lower < f64::INFINITY)
-                & (upper > f64::NEG_INFINITY);
-        }
-        if self.hessian_seen[..n] != p.hessian_diag[..n] {
-            for i in 0..n {
-                self.inverse_hessian[i] = 1.0 / p.hessian_diag[i];
+        if self.derived.revision != p.revision {
+            if p.derived.revision == p.revision {
+                self.derived = p.derived;
+            } else {
+                self.derived.compute(p);
             }
-            self.hessian_seen[..n].copy_from_slice(&p.hessian_diag[..n]);
         }
-        for j in 0..p.m_eq + p.m_in {
-            let (squares, weighted) =
-                squares_and_weighted_squares(p.row(j), &self.inverse_hessian[..n]);
-            usable &= weighted.is_finite() & p.row_rhs(j).is_finite();
-            self.row_norm[j] = squares.sqrt();
-            self.row_scale_sq[j] = weighted;
-        }
-        usable
+        self.derived.usable && p.linear[..p.n].iter().all(|g| g.is_finite())
     }
 
     /// The GI iteration from the current working set, ending at an optimum or with
@@ -1011,7 +1071,8 @@ impl ActiveSetSolver {
                 let rhs = p.row_rhs(j);
                 let residual = dot(p.row(j), x) - rhs;
                 residual.abs()
-                    <= ROUNDING_RESIDUAL * (self.row_norm[j] * (1.0 + self.x_max) + rhs.abs())
+                    <= ROUNDING_RESIDUAL
+                        * (self.derived.row_norm[j] * (1.0 + self.x_max) + rhs.abs())
             })
     }
 
@@ -1042,7 +1103,11 @@ impl ActiveSetSolver {
         let n = p.n;
         for i in 0..n {
             let free = self.variable_status[i] == VariableStatus::Free;
-            self.free_weight[i] = if free { self.inverse_hessian[i] } else { 0.0 };
+            self.free_weight[i] = if free {
+                self.derived.inverse_hessian[i]
+            } else {
+                0.0
+            };
             self.fixed_mask[i] = if free { 0.0 } else { 1.0 };
         }
         let m = p.m_eq + p.m_in;
@@ -1096,12 +1161,12 @@ impl ActiveSetSolver {
     /// Fixes (`freeing == false`) or frees variable `i`: G ∓= a_{·i}·a_{·i}ᵀ/hᵢ.
     fn update_gram_for_variable(&mut self, p: &QpProblem, i: usize, freeing: bool) {
         let weight = if freeing {
-            self.inverse_hessian[i]
+            self.derived.inverse_hessian[i]
         } else {
-            -self.inverse_hessian[i]
+            -self.derived.inverse_hessian[i]
         };
         self.free_weight[i] = if freeing {
-            self.inverse_hessian[i]
+            self.derived.inverse_hessian[i]
         } else {
             0.0
         };
@@ -1146,7 +1211,7 @@ impl ActiveSetSolver {
             for q in 0..count {
                 pivot -= self.cholesky[count][q] * self.cholesky[count][q];
             }
-            if pivot > pivot_tolerance * self.row_scale_sq[j] && pivot > 0.0 {
+            if pivot > pivot_tolerance * self.derived.row_scale_sq[j] && pivot > 0.0 {
                 self.cholesky[count][count] = pivot.sqrt();
                 self.working_rows[count] = j;
                 count += 1;
@@ -1241,7 +1306,7 @@ impl ActiveSetSolver {
             let mut wrong_sign = None;
             for j in p.m_eq..p.m_eq + p.m_in {
                 if self.row_in_working_set[j] {
-                    let scaled = self.row_multipliers[j] * self.row_norm[j];
+                    let scaled = self.row_multipliers[j] * self.derived.row_norm[j];
                     if scaled < worst {
                         worst = scaled;
                         wrong_sign = Some(Blocking::Row(j));
@@ -1279,7 +1344,7 @@ impl ActiveSetSolver {
         for j in 0..p.m_eq {
             if !self.row_in_working_set[j] {
                 let residual = dot(p.row(j), x) - p.b_eq[j];
-                let scale = self.row_norm[j] * (1.0 + x_max) + p.b_eq[j].abs();
+                let scale = self.derived.row_norm[j] * (1.0 + x_max) + p.b_eq[j].abs();
                 if residual.abs() > best_ratio * scale {
                     best_ratio = residual.abs() / scale;
                     let sign = if residual < 0.0 { 1.0 } else { -1.0 };
@@ -1294,7 +1359,7 @@ impl ActiveSetSolver {
             if !self.row_in_working_set[j] {
                 let rhs = p.row_rhs(j);
                 let violation = rhs - dot(p.row(j), x);
-                let scale = self.row_norm[j] * (1.0 + x_max) + rhs.abs();
+                let scale = self.derived.row_norm[j] * (1.0 + x_max) + rhs.abs();
                 if violation > best_ratio * scale {
                     best_ratio = violation / scale;
                     best = Some(Constraint::Row { row: j, sign: 1.0 });
@@ -1350,14 +1415,17 @@ impl ActiveSetSolver {
                     for (k, value) in v.iter_mut().enumerate().take(count) {
                         *value = sign * self.gram[self.working_rows[k]][row];
                     }
-                    (self.gram[row][row], self.row_scale_sq[row])
+                    (self.gram[row][row], self.derived.row_scale_sq[row])
                 }
                 Constraint::Bound { var, side } => {
-                    let scaled = bound_sign(side) * self.inverse_hessian[var];
+                    let scaled = bound_sign(side) * self.derived.inverse_hessian[var];
                     for (k, value) in v.iter_mut().enumerate().take(count) {
                         *value = scaled * p.entry(self.working_rows[k], var);
                     }
-                    (self.inverse_hessian[var], self.inverse_hessian[var])
+                    (
+                        self.derived.inverse_hessian[var],
+                        self.derived.inverse_hessian[var],
+                    )
                 }
             };
             // r = S⁻¹·v: the rate at which the working multipliers fall per unit of dual step;

@@ -14,12 +14,27 @@ use std::time::Duration;
 
 use genu_daemon::config::{Config, WaitStrategy};
 use genu_daemon::muscles::MuscleModel;
-use genu_daemon::pipeline::Pipeline;
+use genu_daemon::pipeline::{FrameClock, Pipeline};
 use genu_schemas::clock::monotonic_ns;
 use genu_schemas::ports::{Inbox, Outbox, Session};
 use genu_schemas::{ForcePlateFrame, KinematicsFrame, KneeLoadFrame, StepEvent};
 
 use crate::ShellError;
+
+/// One frame's budget on the monotonic clock: the solvers stop at `deadline_ns`.
+struct Deadline {
+    deadline_ns: u64,
+}
+
+impl FrameClock for Deadline {
+    fn budget_spent(&mut self) -> bool {
+        monotonic_ns() > self.deadline_ns
+    }
+
+    fn now_ns(&mut self) -> u64 {
+        monotonic_ns()
+    }
+}
 use crate::stats::{self, LatencyProducer, SharedCounters};
 use genu_daemon::alloc_count;
 
@@ -217,7 +232,12 @@ impl HotLoop {
                 Self::drain_kinematics(kinematics, pipeline);
                 // The solvers poll this between working-set changes: a frame over budget
                 // falls back instead of running late.
-                pipeline.process_plates_within(f, &mut || monotonic_ns() > deadline)
+                pipeline.process_plates_within(
+                    f,
+                    &mut Deadline {
+                        deadline_ns: deadline,
+                    },
+                )
             }) {
                 Ok(Some(o)) => o,
                 Ok(None) => {
