@@ -29,6 +29,7 @@ pub const KNEE: usize = 3;
 pub const MAX_DEGREE: u8 = 16;
 /// Most distinct monomials the evaluator tabulates (all of degree ≤ 6 in 5 variables is 462).
 const MAX_MONOMIALS: usize = 1024;
+const _: () = assert!(MAX_MONOMIALS.is_power_of_two());
 
 /// The default model, embedded so genud needs no file.
 const EMBEDDED_MODEL: &str = include_str!("../../models/gait2392.json");
@@ -224,15 +225,17 @@ impl Fitted {
     /// leg, the largest single cost of a frame; four sums let the adds overlap. The
     /// summation order is fixed, so the result is still deterministic.
     #[inline]
-    fn eval(&self, terms: &Terms, monomials: &[f64]) -> f64 {
+    fn eval(&self, terms: &Terms, monomials: &[f64; MAX_MONOMIALS]) -> f64 {
         let range = self.start as usize..self.end as usize;
-        let (Some(index), Some(coefficient)) = (
-            terms.monomial.get(range.clone()),
-            terms.coefficient.get(range),
-        ) else {
+        let (Some(index), Some(coefficient)) =
+            (terms.monomial.get(range.clone()), terms.coefficient.get(range))
+        else {
             return f64::NAN;
         };
-        let term = |i: &u16, c: &f64| c * monomials.get(usize::from(*i)).copied().unwrap_or(0.0);
+        // Indices are below the table's size by construction (`MonomialTable::intern`); the
+        // mask (the size is a power of two) makes that visible to the compiler, so the loop
+        // has no bounds checks. Entries past the model's table are never referenced.
+        let term = |i: &u16, c: &f64| c * monomials[usize::from(*i) & (MAX_MONOMIALS - 1)];
         let mut sums = [0.0; 4];
         let (i4, c4) = (index.chunks_exact(4), coefficient.chunks_exact(4));
         let (i_rest, c_rest) = (i4.remainder(), c4.remainder());
@@ -385,6 +388,9 @@ pub struct LegMuscles {
     pub count: usize,
     /// States, index = the muscle's index in [`MuscleModel::muscles`].
     pub states: [MuscleState; MAX_MUSCLES_PER_LEG],
+    /// The monomial table at the last evaluation's coordinates (scratch, kept here so an
+    /// evaluation neither zeroes 8 kB of stack nor allocates).
+    monomials: [f64; MAX_MONOMIALS],
 }
 
 impl Default for LegMuscles {
@@ -392,6 +398,7 @@ impl Default for LegMuscles {
         LegMuscles {
             count: 0,
             states: [MuscleState::default(); MAX_MUSCLES_PER_LEG],
+            monomials: [0.0; MAX_MONOMIALS],
         }
     }
 }
@@ -773,12 +780,12 @@ impl MuscleModel {
                 clamped |= 1 << j;
             }
         }
-        let mut monomials = [0.0; MAX_MONOMIALS];
+        let monomials = &mut out.monomials;
         monomials[0] = 1.0;
         for (k, step) in self.steps.iter().enumerate().skip(1) {
             monomials[k] = monomials[usize::from(step.parent)] * x[usize::from(step.var)];
         }
-        let monomials = &monomials[..self.steps.len()];
+        let monomials = &out.monomials;
 
         let muscles = &self.legs[leg.index()];
         let terms = &self.terms[leg.index()];
