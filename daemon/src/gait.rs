@@ -191,7 +191,7 @@ impl StepAccumulator {
         if !self.active {
             return;
         }
-        self.quality |= s.quality & !flags::NO_PLATE;
+        self.quality |= s.quality & !flags::NOT_CARRIED_TO_STEPS;
         if s.quality & flags::EXCLUDE_FROM_PEAKS != 0 {
             self.quality |= flags::STEP_HAD_STALE;
             self.last = None;
@@ -408,6 +408,28 @@ mod tests {
         assert_ne!(s.quality & flags::STEP_HAD_STALE, 0);
         assert_ne!(s.quality & flags::STALE_KINEMATICS, 0);
         assert_eq!(s.frames, 99);
+    }
+
+    #[test]
+    fn frame_bits_about_the_frame_alone_do_not_mark_the_step() {
+        let mut acc = StepAccumulator::new(Leg::Right, 0);
+        acc.heel_strike(0);
+        for i in 0..100u64 {
+            let q = match i {
+                10 => flags::ENVELOPE_APPROXIMATE | flags::NO_PLATE,
+                20 => flags::RESERVES_USED,
+                _ => 0,
+            };
+            acc.add(StanceSample {
+                t_ns: i * 1_000_000,
+                medial_n: i as f64,
+                kam_nm: 0.0,
+                kfm_nm: 0.0,
+                quality: q,
+            });
+        }
+        let s = acc.toe_off(100_000_000).unwrap();
+        assert_eq!(s.quality, flags::RESERVES_USED);
     }
 
     #[test]

@@ -227,9 +227,10 @@ impl Fitted {
     #[inline]
     fn eval(&self, terms: &Terms, monomials: &[f64; MAX_MONOMIALS]) -> f64 {
         let range = self.start as usize..self.end as usize;
-        let (Some(index), Some(coefficient)) =
-            (terms.monomial.get(range.clone()), terms.coefficient.get(range))
-        else {
+        let (Some(index), Some(coefficient)) = (
+            terms.monomial.get(range.clone()),
+            terms.coefficient.get(range),
+        ) else {
             return f64::NAN;
         };
         // Indices are below the table's size by construction (`MonomialTable::intern`); the

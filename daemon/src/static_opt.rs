@@ -100,6 +100,19 @@ struct LegWork {
     has_good: bool,
     /// Warm starts across loadings: the main solver's, then each envelope bound's.
     onset: [OnsetWarmStart; 3],
+    /// What the muscles and the problem's rows were last computed from.
+    rows_from: Option<RowsKey>,
+}
+
+/// Everything the muscle states and the QP's rows (not its right-hand sides) depend on. Mocap
+/// runs at 100–200 Hz and plates at 1–2 kHz, so without interpolation four frames in five see
+/// the same pose: those reuse the muscles and rows and write only the right-hand sides.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct RowsKey {
+    q_rad: [f64; 5],
+    scaling: Scaling,
+    geometry: ContactGeometry,
+    clamped: u8,
 }
 
 /// Warm starts one solver at a loading onset (the first solve after frames without one) from
@@ -269,6 +282,7 @@ impl StaticOptimisation {
                 last_good: [0.0; MAX_VARS],
                 has_good: false,
                 onset: [OnsetWarmStart::default(); 3],
+                rows_from: None,
             })
         };
         Ok(StaticOptimisation {
@@ -304,50 +318,65 @@ impl StaticOptimisation {
             }
             _ => self.scaling[leg.index()],
         };
-        let selected = MuscleOutputs {
-            coordinates: self.rows[..self.row_count]
-                .iter()
-                .fold(0, |mask, &j| mask | (1 << j)),
-            medial_offset: false,
-        };
-        let clamped = self.model.evaluate_selected(
-            leg,
-            &load.q_rad,
-            self.quadriceps,
-            &scaling,
-            selected,
-            &mut w.muscles,
-        );
-        let m = w.muscles.count;
-        let d = geometry.medial_offset_m + geometry.lateral_offset_m;
+        let (dm, dl) = (geometry.medial_offset_m, geometry.lateral_offset_m);
+        let d = dm + dl;
         let ny = geometry.plateau_tilt_rad.cos();
-        // Equality rows: Σ F0·a·r + R·ρ = −τ_ext.
+        let same_rows = w.rows_from.is_some_and(|k| {
+            k.q_rad == load.q_rad && k.scaling == scaling && k.geometry == *geometry
+        });
+        if !same_rows {
+            let selected = MuscleOutputs {
+                coordinates: self.rows[..self.row_count]
+                    .iter()
+                    .fold(0, |mask, &j| mask | (1 << j)),
+                medial_offset: false,
+            };
+            let clamped = self.model.evaluate_selected(
+                leg,
+                &load.q_rad,
+                self.quadriceps,
+                &scaling,
+                selected,
+                &mut w.muscles,
+            );
+            let m = w.muscles.count;
+            // Equality rows: Σ F0·a·r + R·ρ = −τ_ext.
+            for (k, &j) in self.rows[..self.row_count].iter().enumerate() {
+                let row = w.problem.eq_row_mut(k);
+                for (i, s) in w.muscles.as_slice().iter().enumerate() {
+                    row[i] = s.max_isometric_force_n * s.moment_arms_m[j];
+                }
+                for kk in 0..self.row_count {
+                    row[m + kk] = if kk == k {
+                        self.reserve_strength_nm
+                    } else {
+                        0.0
+                    };
+                }
+            }
+            // F_M = (d_L·F_tot + M/n_y)/d ≥ 0 and F_L = (d_M·F_tot − M/n_y)/d ≥ 0, with
+            // F_tot = F_ext + Σ F0·a·c and M = KAM + Σ F0·a·w (contact::split_point_contact).
+            // F_M ≥ 0 is row 0 (lever d_L, +M), F_L ≥ 0 is row 1 (lever d_M, −M).
+            for (r, lever, sign) in [(0, dl, 1.0), (1, dm, -1.0)] {
+                let row = w.problem.in_row_mut(r);
+                for (i, s) in w.muscles.as_slice().iter().enumerate() {
+                    row[i] = s.max_isometric_force_n
+                        * (lever * s.knee_axial_cosine + sign * s.knee_frontal_moment_arm_m / ny)
+                        / d;
+                }
+                row[m..m + self.row_count].fill(0.0);
+            }
+            w.rows_from = Some(RowsKey {
+                q_rad: load.q_rad,
+                scaling,
+                geometry: *geometry,
+                clamped,
+            });
+        }
         for (k, &j) in self.rows[..self.row_count].iter().enumerate() {
-            let row = w.problem.eq_row_mut(k);
-            for (i, s) in w.muscles.as_slice().iter().enumerate() {
-                row[i] = s.max_isometric_force_n * s.moment_arms_m[j];
-            }
-            for kk in 0..self.row_count {
-                row[m + kk] = if kk == k {
-                    self.reserve_strength_nm
-                } else {
-                    0.0
-                };
-            }
             w.problem.b_eq_mut()[k] = -load.external_moments_nm[j];
         }
-        // F_M = (d_L·F_tot + M/n_y)/d ≥ 0 and F_L = (d_M·F_tot − M/n_y)/d ≥ 0, with
-        // F_tot = F_ext + Σ F0·a·c and M = KAM + Σ F0·a·w (contact::split_point_contact).
-        // F_M ≥ 0 is row 0 (lever d_L, +M), F_L ≥ 0 is row 1 (lever d_M, −M).
-        let (dm, dl) = (geometry.medial_offset_m, geometry.lateral_offset_m);
         for (r, lever, sign) in [(0, dl, 1.0), (1, dm, -1.0)] {
-            let row = w.problem.in_row_mut(r);
-            for (i, s) in w.muscles.as_slice().iter().enumerate() {
-                row[i] = s.max_isometric_force_n
-                    * (lever * s.knee_axial_cosine + sign * s.knee_frontal_moment_arm_m / ny)
-                    / d;
-            }
-            row[m..m + self.row_count].fill(0.0);
             w.problem.b_in_mut()[r] =
                 -(lever * load.external_axial_n + sign * load.kam_nm / ny) / d;
         }
@@ -356,7 +385,7 @@ impl StaticOptimisation {
         }
         // The main solve and up to four envelope solves share these rows.
         w.problem.precompute();
-        clamped
+        w.rows_from.map_or(0, |k| k.clamped)
     }
 
     /// Tells the solvers that `leg` was not solved this frame (swing, or no kinematics), so
@@ -652,4 +681,74 @@ fn segment_to_budget(p: &QpProblem, optimum: &[f64], y: &[f64], budget: f64) -> 
         slope,
         excess_at_end: beta + 0.5 * alpha,
     })
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+
+    fn stance_load(kam_nm: f64) -> LegLoadInput {
+        LegLoadInput {
+            q_rad: [0.2, 0.05, 0.0, -0.3, 0.1],
+            external_moments_nm: [-30.0, -25.0, 0.0, 20.0, 60.0],
+            external_axial_n: 700.0,
+            kam_nm,
+            segment_lengths: SegmentLengths {
+                thigh_length_m: 0.4,
+                shank_length_m: 0.4,
+            },
+        }
+    }
+
+    fn setup() -> (StaticOptimisation, ContactGeometry) {
+        let cfg = Config::default();
+        let model = MuscleModel::embedded().unwrap();
+        (
+            StaticOptimisation::new(&cfg, model).unwrap(),
+            ContactGeometry::from_config(&cfg.subject.knee),
+        )
+    }
+
+    #[test]
+    fn a_frame_with_the_same_pose_reuses_the_rows_and_matches_a_fresh_build() {
+        // The second frame has the same joint angles (the mocap has not updated) but a new
+        // load: only the right-hand sides may change, and the answer must be the one a
+        // problem built from scratch gives.
+        let (mut warm, geometry) = setup();
+        let first = warm.solve_leg(Leg::Right, &stance_load(20.0), &geometry, &mut || false);
+        let second = warm.solve_leg(Leg::Right, &stance_load(35.0), &geometry, &mut || false);
+        let (mut fresh, _) = setup();
+        let reference = fresh.solve_leg(Leg::Right, &stance_load(35.0), &geometry, &mut || false);
+        assert_eq!(second.path, SolvePath::Warm);
+        assert!(
+            (second.contact.medial_n - reference.contact.medial_n).abs() < 1e-6,
+            "{} vs {}",
+            second.contact.medial_n,
+            reference.contact.medial_n
+        );
+        assert!((second.muscle_axial_n - reference.muscle_axial_n).abs() < 1e-6);
+        // A larger KAM moves load medially.
+        assert!(second.contact.medial_n > first.contact.medial_n);
+        assert_eq!(warm.problem(Leg::Right), fresh.problem(Leg::Right));
+    }
+
+    #[test]
+    fn onset_warm_start_restores_the_working_set_of_the_last_loading() {
+        let (mut so, geometry) = setup();
+        let load = stance_load(20.0);
+        so.solve_leg(Leg::Left, &load, &geometry, &mut || false);
+        let at_onset = so.legs[Leg::Left.index()].solver.working_set();
+        // Late stance: a very different load moves the working set.
+        let mut late = stance_load(-10.0);
+        late.q_rad = [-0.2, 0.0, 0.0, -0.6, -0.2];
+        late.external_moments_nm = [25.0, -10.0, 0.0, -15.0, 90.0];
+        so.solve_leg(Leg::Left, &late, &geometry, &mut || false);
+        assert_ne!(so.legs[Leg::Left.index()].solver.working_set(), at_onset);
+        // Swing, then the next heel strike at the same phase: no working-set change needed.
+        so.leg_unloaded(Leg::Left);
+        let again = so.solve_leg(Leg::Left, &load, &geometry, &mut || false);
+        assert_eq!(again.path, SolvePath::Warm);
+        assert_eq!(again.iterations, 0);
+    }
 }

@@ -42,10 +42,17 @@ pub const SOLVER_FALLBACK: u32 = 1 << 12;
 pub const RESERVES_USED: u32 = 1 << 13;
 /// A joint coordinate lay outside the muscle model's fitted range and was clamped to it.
 pub const MUSCLE_RANGE: u32 = 1 << 14;
-/// The envelope search stopped early: its bounds are feasible but may not be the extremes.
+/// The envelope's bounds are feasible, within-budget strategies (never wider than the true
+/// envelope) but are not certified within 5 % (or 1 N) of the true extremes this frame.
 pub const ENVELOPE_APPROXIMATE: u32 = 1 << 15;
 
-// --- StepEvent::quality (in addition to the OR of the stance's frame bits) ---
+/// Frame bits that say nothing about a step's own numbers and are not carried into
+/// `StepEvent::quality`: a step's peaks and impulse use neither the plate-presence of the
+/// other frames nor the envelope.
+pub const NOT_CARRIED_TO_STEPS: u32 = NO_PLATE | ENVELOPE_APPROXIMATE;
+
+// --- StepEvent::quality (in addition to the OR of the stance's frame bits, except
+// NOT_CARRIED_TO_STEPS) ---
 /// Stance shorter than the configured minimum: likely a blip, not a step.
 pub const STEP_SHORT: u32 = 1 << 16;
 /// The stance trace overflowed its buffer and was decimated: peak times are approximate.

@@ -183,7 +183,7 @@ pub enum QpError {
 /// Only the leading `n` columns and `m_eq` / `m_in` rows are part of the problem; accessors
 /// return slices of exactly that size. A new problem has h = 1, g = 0, zero rows and
 /// right-hand sides, and unbounded variables.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone)]
 pub struct QpProblem {
     n: usize,
     m_eq: usize,
@@ -196,10 +196,11 @@ pub struct QpProblem {
     b_in: [f64; MAX_IN],
     lower: [f64; MAX_VARS],
     upper: [f64; MAX_VARS],
-    /// Changes whenever anything but the linear cost may have changed (every mutable
-    /// accessor except [`linear_mut`](Self::linear_mut) takes a fresh value), so a solver can
-    /// keep its per-problem data (row norms, pivot scales, checks) across solves that differ
-    /// only in g, as the envelope's do.
+    /// Changes whenever h, a row or a bound may have changed (those mutable accessors take a
+    /// fresh value; [`linear_mut`](Self::linear_mut), [`b_eq_mut`](Self::b_eq_mut) and
+    /// [`b_in_mut`](Self::b_in_mut) do not), so a solver can keep its per-problem data (row
+    /// norms, pivot scales, checks) across solves that differ only in g or b: the envelope's,
+    /// and frames whose joint angles did not change.
     revision: u64,
     /// Data derived from everything but g, valid while `derived.revision == revision`
     /// ([`QpProblem::precompute`]).
@@ -215,8 +216,8 @@ struct Derived {
     /// The problem revision this was computed for (0: none).
     revision: u64,
     /// The scalar conditions of [`QpProblem::validate`] hold for h and the bounds, and every
-    /// row and right-hand side is finite (checked through the pivot scales, which are not
-    /// finite if any entry is, or if an entry's square overflows).
+    /// row is finite (checked through the pivot scales, which are not finite if any entry is,
+    /// or if an entry's square overflows). g and b are checked on every solve.
     usable: bool,
     inverse_hessian: [f64; MAX_VARS],
     /// ‖aⱼ‖₂ of each general row.
@@ -249,12 +250,28 @@ impl Derived {
         for j in 0..p.m_eq + p.m_in {
             let (squares, weighted) =
                 squares_and_weighted_squares(p.row(j), &self.inverse_hessian[..n]);
-            usable &= weighted.is_finite() & p.row_rhs(j).is_finite();
+            usable &= weighted.is_finite();
             self.row_norm[j] = squares.sqrt();
             self.row_scale_sq[j] = weighted;
         }
         self.usable = usable;
         self.revision = p.revision;
+    }
+}
+
+/// Two problems are equal when their data are: the revision and the derived data are
+/// bookkeeping, not part of the problem.
+impl PartialEq for QpProblem {
+    fn eq(&self, other: &Self) -> bool {
+        (self.n, self.m_eq, self.m_in) == (other.n, other.m_eq, other.m_in)
+            && self.hessian_diag() == other.hessian_diag()
+            && self.linear() == other.linear()
+            && (0..self.m_eq).all(|j| self.eq_row(j) == other.eq_row(j))
+            && self.b_eq() == other.b_eq()
+            && (0..self.m_in).all(|j| self.in_row(j) == other.in_row(j))
+            && self.b_in() == other.b_in()
+            && self.lower() == other.lower()
+            && self.upper() == other.upper()
     }
 }
 
@@ -358,7 +375,6 @@ impl QpProblem {
 
     /// Mutable equality right-hand side b_eq (length m_eq).
     pub fn b_eq_mut(&mut self) -> &mut [f64] {
-        self.revision = next_revision();
         &mut self.b_eq[..self.m_eq]
     }
 
@@ -388,7 +404,6 @@ impl QpProblem {
 
     /// Mutable inequality right-hand side b_in (length m_in).
     pub fn b_in_mut(&mut self) -> &mut [f64] {
-        self.revision = next_revision();
         &mut self.b_in[..self.m_in]
     }
 
@@ -425,12 +440,15 @@ impl QpProblem {
         self.upper[i] = upper;
     }
 
-    /// Computes once what every solve of this problem needs and that does not depend on g
-    /// (1/h, row norms and scales, the data checks), for all solvers to share until the next
-    /// change other than to g. Optional: a solver computes it for itself when it is missing
+    /// Computes once what every solve of this problem needs and that does not depend on g or b
+    /// (1/h, row norms and scales, the data checks), for all solvers to share until h, a row
+    /// or a bound next changes. Optional: a solver computes it for itself when it is missing
     /// or stale. Worth calling when several solvers solve the same rows with different g, as
     /// the static optimisation and its envelope do on every frame.
     pub fn precompute(&mut self) {
+        if self.derived.revision == self.revision {
+            return;
+        }
         let mut derived = self.derived;
         derived.compute(self);
         self.derived = derived;
@@ -1034,7 +1052,10 @@ impl ActiveSetSolver {
                 self.derived.compute(p);
             }
         }
-        self.derived.usable && p.linear[..p.n].iter().all(|g| g.is_finite())
+        self.derived.usable
+            && p.linear[..p.n].iter().all(|g| g.is_finite())
+            && p.b_eq[..p.m_eq].iter().all(|b| b.is_finite())
+            && p.b_in[..p.m_in].iter().all(|b| b.is_finite())
     }
 
     /// The GI iteration from the current working set, ending at an optimum or with
