@@ -423,9 +423,13 @@ impl StaticOptimisation {
             QpStatus::Optimal => (SolvePath::Warm, w.solver.iterations() as u32),
             _ => match w.solver.solve(&w.problem, Start::Cold, should_stop) {
                 QpStatus::Optimal => (SolvePath::Cold, w.solver.iterations() as u32),
+                // Clarabel only while there is budget left: a frame that is already late
+                // goes straight to the held solution (Clarabel would stop at its first
+                // iteration anyway, after allocating for its timers).
                 _ => match w
                     .clarabel
                     .as_mut()
+                    .filter(|_| !should_stop())
                     .map(|c| c.solve(&w.problem, should_stop))
                 {
                     Some(Ok(QpStatus::Optimal)) => (
@@ -750,5 +754,42 @@ mod tests {
         let again = so.solve_leg(Leg::Left, &load, &geometry, &mut || false);
         assert_eq!(again.path, SolvePath::Warm);
         assert_eq!(again.iterations, 0);
+    }
+
+    #[test]
+    fn the_fallback_chain_runs_warm_cold_clarabel_then_holds() {
+        let (mut so, geometry) = setup();
+        let load = stance_load(20.0);
+        // Nothing solved yet and no budget at all: every solver is stopped, nothing to hold.
+        let failed = so.solve_leg(Leg::Right, &load, &geometry, &mut || true);
+        assert_eq!(failed.path, SolvePath::Failed);
+        assert_eq!(failed.path.code(), flags::SOLVER_FAILED);
+        // The budget runs out during the warm and the cold solve (one poll each), then is
+        // back: Clarabel solves it.
+        let mut polls = 0;
+        let mut budget = || {
+            polls += 1;
+            polls <= 2
+        };
+        let clarabel = so.solve_leg(Leg::Right, &load, &geometry, &mut budget);
+        assert_eq!(clarabel.path, SolvePath::Clarabel);
+        let (mut fresh, _) = setup();
+        let exact = fresh.solve_leg(Leg::Right, &load, &geometry, &mut || false);
+        assert!(
+            (clarabel.contact.medial_n - exact.contact.medial_n).abs() < 1e-3,
+            "{} vs {}",
+            clarabel.contact.medial_n,
+            exact.contact.medial_n
+        );
+        // A later frame that needs working-set changes, with no budget: the last good
+        // solution is held.
+        let mut late = stance_load(-10.0);
+        late.q_rad = [-0.2, 0.0, 0.0, -0.6, -0.2];
+        late.external_moments_nm = [25.0, -10.0, 0.0, -15.0, 90.0];
+        let held = so.solve_leg(Leg::Right, &late, &geometry, &mut || true);
+        assert_eq!(held.path, SolvePath::Held);
+        assert_eq!(held.path.code(), flags::SOLVER_HELD);
+        // The held activations, through this frame's muscles and load.
+        assert!(held.contact.medial_n.is_finite() && held.envelope_approximate);
     }
 }
