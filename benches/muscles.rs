@@ -5,7 +5,7 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 
-use genu_daemon::muscles::{LegMuscles, MuscleModel, QuadricepsLine, Scaling};
+use genu_daemon::muscles::{LegMuscles, MuscleModel, MuscleOutputs, QuadricepsLine, Scaling};
 use genu_schemas::Leg;
 
 fn bench(c: &mut Criterion) {
@@ -38,6 +38,29 @@ fn bench(c: &mut Criterion) {
             std::hint::black_box(&out);
         })
     });
+    // What static optimisation asks for by default: the four balanced coordinates and the
+    // knee line's c and w (no hip rotation, no offset u).
+    let selected = MuscleOutputs {
+        coordinates: 0b1_1011,
+        medial_offset: false,
+    };
+    c.bench_function(
+        "muscles: evaluate one leg, static-optimisation outputs",
+        |b| {
+            b.iter(|| {
+                k = (k + 1) % states.len();
+                model.evaluate_selected(
+                    Leg::Right,
+                    std::hint::black_box(&states[k]),
+                    QuadricepsLine::PerMuscle,
+                    &Scaling::NONE,
+                    selected,
+                    &mut out,
+                );
+                std::hint::black_box(&out);
+            })
+        },
+    );
 }
 
 criterion_group!(benches, bench);
