@@ -118,8 +118,8 @@ struct RowsKey {
 /// Warm starts one solver at a loading onset (the first solve after frames without one) from
 /// its working set at the previous onset. Gait is periodic, so the last heel strike's working
 /// set is a far better start for this heel strike than the last toe-off's, which is what the
-/// solver holds otherwise: on the bundled trial a heel-strike solve went from 11–42
-/// working-set changes to 2–11. Plain data; allocates nothing.
+/// solver holds otherwise: on the bundled trial a heel-strike solve went from 19–42
+/// working-set changes to 2–15. Plain data; allocates nothing.
 #[derive(Debug, Clone, Copy)]
 pub struct OnsetWarmStart {
     at_onset: bool,
