@@ -211,6 +211,10 @@ const LEG_ITERATION_BUDGET: usize = 8;
 /// kinematics sample, for instance).
 const ENVELOPE_SOLVES_PER_BOUND: usize = 2;
 
+/// The envelope's tilt t is kept below this multiple of the unconstrained t₀ (see
+/// [`envelope`]).
+const ENVELOPE_T_CEILING: f64 = 1e4;
+
 /// A bound counts as exact when its certified distance from the true extreme (see
 /// [`envelope`]) is at most this fraction of the bound's distance from the optimum's F_M…
 const ENVELOPE_RELATIVE_TOLERANCE: f64 = 0.05;
@@ -559,12 +563,28 @@ fn envelope(
     let mut approximate = false;
     let mut gradient = [0.0; MAX_VARS];
     gradient[..n].copy_from_slice(w.problem.in_row(0));
+    // Unconstrained, the tilt t·g costs e = ½t²·gᵀH⁻¹g, so t₀ = √(2E/gᵀH⁻¹g) meets the budget;
+    // constraints only slow the cost's growth, so the right t is at least t₀. When the bound
+    // is a constraint (F_M ≥ 0, or every muscle that moves F_M at a limit) the cost stops
+    // growing with t and the correction would raise t without end: 251 937 on one frame of the
+    // bundled trial, with a tilt so large that the solve lost seven digits. The ceiling is far
+    // above any t a budget needs, and the certificate's gap (E − e)/t is negligible there.
+    let curvature: f64 = gradient[..n]
+        .iter()
+        .zip(w.problem.hessian_diag())
+        .map(|(g, h)| g * g / h)
+        .sum();
+    let t_ceiling = if curvature > 0.0 {
+        ENVELOPE_T_CEILING * (2.0 * budget / curvature).sqrt()
+    } else {
+        f64::INFINITY
+    };
     for (side, sign) in [(0usize, 1.0f64), (1, -1.0)] {
         // Best improvement over the optimum's F_M, and the least certified upper bound on it.
         let (mut improvement, mut certified) = (0.0f64, f64::INFINITY);
         let mut solved = false;
         for _ in 0..ENVELOPE_SOLVES_PER_BOUND {
-            let t = w.envelope_scale[side].max(1e-9);
+            let t = w.envelope_scale[side].max(1e-9).min(t_ceiling);
             for (l, g) in w.problem.linear_mut().iter_mut().zip(&gradient[..n]) {
                 *l = sign * t * g;
             }
@@ -584,7 +604,8 @@ fn envelope(
                 break;
             }
             certified = certified.min(-sign * step.slope + (budget - step.excess_at_end) / t);
-            w.envelope_scale[side] = t * (budget / step.excess_at_end).sqrt().clamp(0.1, 10.0);
+            w.envelope_scale[side] =
+                (t * (budget / step.excess_at_end).sqrt().clamp(0.1, 10.0)).min(t_ceiling);
             if certified_within_tolerance(certified, improvement) {
                 break;
             }
@@ -624,32 +645,44 @@ struct BudgetStep {
 
 /// The largest θ ≥ 0 for which x* + θ·(y − x*) is feasible for `p` and costs at most
 /// cost* + `budget` (cost = `p`'s quadratic part; the linear part is the envelope's tilt).
-/// `None` when y breaks an equality row (an iterate cut short before its working set held
-/// them), or the data is not finite.
+/// `None` when the data is not finite, or when y breaks an equality row (an iterate cut short
+/// may not hold them yet, and an optimal one must, to the solver's tolerance): the segment is
+/// then not feasible, and the bound must not come from it.
 fn segment_to_budget(p: &QpProblem, optimum: &[f64], y: &[f64], budget: f64) -> Option<BudgetStep> {
     let n = p.n();
-    let h = p.hessian_diag();
-    let (mut alpha, mut beta) = (0.0, 0.0);
+    let (h, lower, upper) = (p.hessian_diag(), p.lower(), p.upper());
+    let gradient = p.in_row(0);
+    let (mut alpha, mut beta, mut slope) = (0.0, 0.0, 0.0);
+    // Plain comparisons, not f64::min: this runs up to four times per leg and frame, and the
+    // NaN-aware min made the loop's dependency chain its cost. A NaN d fails both tests and
+    // is caught by the finiteness check below.
     let mut theta_max = f64::INFINITY;
     for i in 0..n {
         let d = y[i] - optimum[i];
         alpha += h[i] * d * d;
         beta += h[i] * optimum[i] * d;
-        if d < 0.0 && p.lower()[i].is_finite() {
-            theta_max = theta_max.min(((p.lower()[i] - optimum[i]) / d).max(0.0));
-        } else if d > 0.0 && p.upper()[i].is_finite() {
-            theta_max = theta_max.min(((p.upper()[i] - optimum[i]) / d).max(0.0));
+        slope += gradient[i] * d;
+        let limit = if d < 0.0 {
+            (lower[i] - optimum[i]) / d
+        } else if d > 0.0 {
+            (upper[i] - optimum[i]) / d
+        } else {
+            f64::INFINITY
+        };
+        // An infinite bound gives +∞; a bound x* sits on (or just past) gives ≤ 0.
+        if limit < theta_max {
+            theta_max = if limit > 0.0 { limit } else { 0.0 };
         }
     }
     for j in 0..p.m_eq() {
-        let row = p.eq_row(j);
-        let (residual, scale) = row[..n]
-            .iter()
-            .zip(y)
-            .fold((-p.b_eq()[j], 0.0f64), |(r, s), (a, v)| {
-                (r + a * v, s.max((a * v).abs()))
-            });
-        if residual.abs() > 1e-7 * scale.max(p.b_eq()[j].abs()).max(1.0) {
+        let (mut residual, mut scale) = (-p.b_eq()[j], 1.0 + p.b_eq()[j].abs());
+        for (a, v) in p.eq_row(j).iter().zip(y) {
+            residual += a * v;
+            scale += (a * v).abs();
+        }
+        // A NaN residual fails this too.
+        let holds = residual.abs() <= 1e-7 * scale;
+        if !holds {
             return None;
         }
     }
@@ -662,14 +695,12 @@ fn segment_to_budget(p: &QpProblem, optimum: &[f64], y: &[f64], budget: f64) -> 
             rate += row[i] * (y[i] - optimum[i]);
         }
         if rate < 0.0 {
-            theta_max = theta_max.min((slack / -rate).max(0.0));
+            let limit = slack / -rate;
+            if limit < theta_max {
+                theta_max = if limit > 0.0 { limit } else { 0.0 };
+            }
         }
     }
-    let slope: f64 = p.in_row(0)[..n]
-        .iter()
-        .zip(y.iter().zip(optimum))
-        .map(|(g, (yi, xi))| g * (yi - xi))
-        .sum();
     if !(alpha.is_finite() && beta.is_finite() && slope.is_finite()) {
         return None;
     }
