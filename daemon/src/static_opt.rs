@@ -173,6 +173,8 @@ pub struct StaticOptimisation {
     scaling: [Scaling; 2],
     rows: [usize; 5],
     row_count: usize,
+    /// The muscle outputs the rows use: moment arms about the balanced coordinates, c and w.
+    outputs: MuscleOutputs,
     reserve_strength_nm: f64,
     envelope_epsilon: f64,
     legs: [LegWork; 2],
@@ -192,12 +194,6 @@ pub fn default_weight(group: MuscleGroup) -> f64 {
 /// moves further (a change of gait phase) is left approximate for this frame and continues
 /// from where it stopped on the next, so the envelope never costs more than this per frame.
 const ENVELOPE_ITERATION_LIMIT: usize = 4;
-
-fn envelope_solver() -> ActiveSetSolver {
-    let mut s = ActiveSetSolver::new();
-    s.set_iteration_limit(ENVELOPE_ITERATION_LIMIT);
-    s
-}
 
 /// Working-set changes per leg and frame, main solve included, beyond which the envelope gets
 /// no more (the main solve always gets what it needs: it is the answer). This bounds the
@@ -279,7 +275,7 @@ impl StaticOptimisation {
             Ok(LegWork {
                 problem,
                 solver: ActiveSetSolver::new(),
-                envelope: [envelope_solver(), envelope_solver()],
+                envelope: [ActiveSetSolver::new(), ActiveSetSolver::new()],
                 envelope_scale: [1.0, 1.0],
                 clarabel,
                 muscles: LegMuscles::default(),
@@ -296,6 +292,10 @@ impl StaticOptimisation {
             scaling,
             rows,
             row_count,
+            outputs: MuscleOutputs {
+                coordinates: rows[..row_count].iter().fold(0, |mask, &j| mask | (1 << j)),
+                medial_offset: false,
+            },
             reserve_strength_nm: cfg.solver.reserve_strength_nm,
             envelope_epsilon: cfg.estimators.envelope_epsilon,
             model,
@@ -329,18 +329,12 @@ impl StaticOptimisation {
             k.q_rad == load.q_rad && k.scaling == scaling && k.geometry == *geometry
         });
         if !same_rows {
-            let selected = MuscleOutputs {
-                coordinates: self.rows[..self.row_count]
-                    .iter()
-                    .fold(0, |mask, &j| mask | (1 << j)),
-                medial_offset: false,
-            };
             let clamped = self.model.evaluate_selected(
                 leg,
                 &load.q_rad,
                 self.quadriceps,
                 &scaling,
-                selected,
+                self.outputs,
                 &mut w.muscles,
             );
             let m = w.muscles.count;
@@ -736,6 +730,15 @@ mod tests {
         }
     }
 
+    /// A load far from `stance_load`'s: the solvers must change working set to reach it.
+    fn late_stance_load() -> LegLoadInput {
+        LegLoadInput {
+            q_rad: [-0.2, 0.0, 0.0, -0.6, -0.2],
+            external_moments_nm: [25.0, -10.0, 0.0, -15.0, 90.0],
+            ..stance_load(-10.0)
+        }
+    }
+
     fn setup() -> (StaticOptimisation, ContactGeometry) {
         let cfg = Config::default();
         let model = MuscleModel::embedded().unwrap();
@@ -775,9 +778,7 @@ mod tests {
         so.solve_leg(Leg::Left, &load, &geometry, &mut || false);
         let at_onset = so.legs[Leg::Left.index()].solver.working_set();
         // Late stance: a very different load moves the working set.
-        let mut late = stance_load(-10.0);
-        late.q_rad = [-0.2, 0.0, 0.0, -0.6, -0.2];
-        late.external_moments_nm = [25.0, -10.0, 0.0, -15.0, 90.0];
+        let late = late_stance_load();
         so.solve_leg(Leg::Left, &late, &geometry, &mut || false);
         assert_ne!(so.legs[Leg::Left.index()].solver.working_set(), at_onset);
         // Swing, then the next heel strike at the same phase: no working-set change needed.
@@ -814,9 +815,7 @@ mod tests {
         );
         // A later frame that needs working-set changes, with no budget: the last good
         // solution is held.
-        let mut late = stance_load(-10.0);
-        late.q_rad = [-0.2, 0.0, 0.0, -0.6, -0.2];
-        late.external_moments_nm = [25.0, -10.0, 0.0, -15.0, 90.0];
+        let late = late_stance_load();
         let held = so.solve_leg(Leg::Right, &late, &geometry, &mut || true);
         assert_eq!(held.path, SolvePath::Held);
         assert_eq!(held.path.code(), flags::SOLVER_HELD);

@@ -64,6 +64,14 @@ pub enum ClarabelQpError {
         /// The problem's number of finite bounds.
         finite_bounds: usize,
     },
+    /// [`near_optimal_minimum`] was given a direction of the wrong length.
+    #[error("direction has {found} entries for a problem of {expected} variables")]
+    DirectionLength {
+        /// The problem's n.
+        expected: usize,
+        /// The direction's length.
+        found: usize,
+    },
     /// Clarabel rejected the problem or the settings at construction.
     #[error("clarabel setup failed: {0}")]
     Setup(#[from] SolverError),
@@ -475,11 +483,9 @@ pub fn near_optimal_minimum(
     p.validate()?;
     let (n, m_eq, m_in) = (p.n(), p.m_eq(), p.m_in());
     if direction.len() != n {
-        return Err(ClarabelQpError::PatternMismatch {
-            n: direction.len(),
-            m_eq,
-            m_in,
-            finite_bounds: 0,
+        return Err(ClarabelQpError::DirectionLength {
+            expected: n,
+            found: direction.len(),
         });
     }
     let (mut rows, mut cols, mut values, mut b) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
