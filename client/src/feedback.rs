@@ -51,9 +51,13 @@ impl Metric {
     }
 }
 
-/// Step bits that make a step unfit for a baseline or a score.
-pub const UNRELIABLE: u32 =
-    flags::STEP_SHORT | flags::STEP_HAD_STALE | flags::NO_KINEMATICS | flags::SEGMENT_INVALID;
+/// Step bits that make a step unfit for a baseline or a score. An interrupted stance is only
+/// part of one (a discontinuity ended it), so it is never scored.
+pub const UNRELIABLE: u32 = flags::STEP_SHORT
+    | flags::STEP_HAD_STALE
+    | flags::STEP_INTERRUPTED
+    | flags::NO_KINEMATICS
+    | flags::SEGMENT_INVALID;
 
 /// What to show for one step.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -203,6 +207,10 @@ mod tests {
         }
         assert!(matches!(
             f.on_step(&step(0, 1.0, flags::STEP_SHORT)),
+            Some(Feedback::Unreliable { .. })
+        ));
+        assert!(matches!(
+            f.on_step(&step(0, 4317.0, flags::STEP_INTERRUPTED)),
             Some(Feedback::Unreliable { .. })
         ));
         assert!(f.on_step(&step(7, 1.0, 0)).is_none());

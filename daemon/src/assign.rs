@@ -44,6 +44,12 @@ impl PlateAssigner {
         self.fixed.is_none()
     }
 
+    /// Forgets every current owner, at a restart of the plate stream: the next loading of
+    /// each plate is decided afresh.
+    pub fn forget(&mut self) {
+        self.current = [None; MAX_PLATES];
+    }
+
     /// The leg plate `plate` loads in this frame. `loaded` is the conditioned plate state,
     /// `cop_xy` its COP, and `ankles_xy[leg.index()]` each computed leg's ankle centre when
     /// its kinematics are valid.

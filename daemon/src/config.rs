@@ -195,6 +195,17 @@ pub struct SignalsConfig {
     pub interpolate_kinematics: bool,
     /// |F| above this is implausible and flagged `force_range`, N. Default 10000.
     pub max_force_n: f64,
+    /// A seq jump of more than this many frames leaves a stream's course (an outlier, or a
+    /// restart when the stream carries on from it), frames. Default 100.
+    pub max_seq_gap: u64,
+    /// A forward time step longer than this leaves a stream's course, ms. Default 200.
+    pub max_time_jump_ms: f64,
+    /// A segment origin further than this from the lab origin along any axis is implausible,
+    /// m. Default 30.
+    pub max_lab_extent_m: f64,
+    /// Neighbouring segment origins (pelvis–thigh, thigh–shank, shank–foot) further apart than
+    /// this are implausible, m. Default 1.
+    pub max_joint_gap_m: f64,
 }
 
 impl Default for SignalsConfig {
@@ -210,6 +221,10 @@ impl Default for SignalsConfig {
             kinematics_max_age_ms: 50.0,
             interpolate_kinematics: false,
             max_force_n: 10_000.0,
+            max_seq_gap: 100,
+            max_time_jump_ms: 200.0,
+            max_lab_extent_m: 30.0,
+            max_joint_gap_m: 1.0,
         }
     }
 }
@@ -226,6 +241,16 @@ pub struct PlatesConfig {
     pub surfaces: Vec<PlateSurface>,
     /// Tolerance around a surface before a COP counts as outside, m. Default 0.02.
     pub cop_margin_m: Option<f64>,
+    /// Without surfaces: a loaded COP further than this from every known foot counts as
+    /// outside, m. Default 0.6 (a plate's size).
+    pub cop_foot_max_m: Option<f64>,
+}
+
+impl PlatesConfig {
+    /// The COP-to-foot limit in force.
+    pub fn cop_foot_max_m(&self) -> f64 {
+        self.cop_foot_max_m.unwrap_or(0.6)
+    }
 }
 
 /// Plate-to-leg mapping.
@@ -517,6 +542,15 @@ impl Config {
             10_000.0,
         )?;
         positive("signals.max_force_n", g.max_force_n, 1e6)?;
+        if !(1..=1_000_000).contains(&g.max_seq_gap) {
+            return Err(bad(
+                "signals.max_seq_gap",
+                format!("must be 1–1000000 frames, got {}", g.max_seq_gap),
+            ));
+        }
+        positive("signals.max_time_jump_ms", g.max_time_jump_ms, 60_000.0)?;
+        positive("signals.max_lab_extent_m", g.max_lab_extent_m, 1e4)?;
+        positive("signals.max_joint_gap_m", g.max_joint_gap_m, 10.0)?;
 
         if let PlateMapping::Fixed(list) = &self.plates.mapping
             && (list.is_empty() || list.len() > genu_schemas::MAX_PLATES)
@@ -548,6 +582,9 @@ impl Config {
                 "plates.cop_margin_m",
                 format!("must be 0–1 m, got {m}"),
             ));
+        }
+        if let Some(m) = self.plates.cop_foot_max_m {
+            positive("plates.cop_foot_max_m", m, 10.0)?;
         }
 
         positive("solver.budget_us", self.solver.budget_us, 1e6)?;

@@ -220,6 +220,13 @@ impl RateEstimate {
         self.fixed_hz.unwrap_or(1.0 / self.mean_dt_s)
     }
 
+    /// Forgets the stream's history at a restart: the new course may run at another rate, and
+    /// the step from the old course's last frame is no sample of either.
+    pub fn restart(&mut self) {
+        self.last_t_ns = None;
+        self.samples = 0;
+    }
+
     /// Feeds one timestamp. Returns `Some(new_rate_hz)` when the filters should be
     /// redesigned for it.
     pub fn observe(&mut self, t_ns: u64) -> Option<f64> {

@@ -126,6 +126,7 @@ pub struct StepAccumulator {
     peak_kfm_nm: f64,
     impulse_ns: f64,
     last: Option<TraceSample>,
+    t_last_frame_ns: u64,
 }
 
 /// A frame's contribution to the stance summary.
@@ -162,6 +163,7 @@ impl StepAccumulator {
             peak_kfm_nm: f64::NEG_INFINITY,
             impulse_ns: 0.0,
             last: None,
+            t_last_frame_ns: 0,
         }
     }
 
@@ -178,11 +180,18 @@ impl StepAccumulator {
         self.peak_kfm_nm = f64::NEG_INFINITY;
         self.impulse_ns = 0.0;
         self.last = None;
+        self.t_last_frame_ns = t_ns;
     }
 
-    /// Abandons the current stance without emitting it (e.g. after a seq gap).
+    /// Abandons the current stance without emitting it: its heel strike turned out not to be
+    /// one (a loaded plate nobody could be assigned to).
     pub fn abandon(&mut self) {
         self.active = false;
+    }
+
+    /// True while a stance is being accumulated.
+    pub fn is_active(&self) -> bool {
+        self.active
     }
 
     /// Adds one stance frame. Frames flagged stale or without kinematics are left out of the
@@ -191,6 +200,7 @@ impl StepAccumulator {
         if !self.active {
             return;
         }
+        self.t_last_frame_ns = s.t_ns;
         self.quality |= s.quality & !flags::NOT_CARRIED_TO_STEPS;
         if s.quality & flags::EXCLUDE_FROM_PEAKS != 0 {
             self.quality |= flags::STEP_HAD_STALE;
@@ -241,6 +251,17 @@ impl StepAccumulator {
     /// Ends the stance at toe-off and returns its summary, or `None` when no stance was
     /// being accumulated.
     pub fn toe_off(&mut self, t_ns: u64) -> Option<StepEvent> {
+        self.finish(t_ns, 0)
+    }
+
+    /// Ends the stance at a discontinuity and returns what it had, flagged
+    /// `step_interrupted`, or `None` when no stance was being accumulated. It ends at its
+    /// last frame: the frame that found the discontinuity belongs to another course.
+    pub fn interrupt(&mut self) -> Option<StepEvent> {
+        self.finish(self.t_last_frame_ns, flags::STEP_INTERRUPTED)
+    }
+
+    fn finish(&mut self, t_ns: u64, step_quality: u32) -> Option<StepEvent> {
         if !self.active {
             return None;
         }
@@ -264,7 +285,7 @@ impl StepAccumulator {
                 *best = *s;
             }
         }
-        let mut quality = self.quality;
+        let mut quality = self.quality | step_quality;
         if duration < self.min_stance_ns {
             quality |= flags::STEP_SHORT;
         }
@@ -461,5 +482,32 @@ mod tests {
         let s = acc.toe_off(5_000_000).unwrap();
         assert_ne!(s.quality & flags::STEP_SHORT, 0);
         assert!(acc.toe_off(6_000_000).is_none());
+    }
+
+    #[test]
+    fn an_interrupted_stance_ends_at_its_last_frame_and_says_so() {
+        let mut acc = StepAccumulator::new(Leg::Left, 150_000_000);
+        assert!(acc.interrupt().is_none(), "no stance, nothing to publish");
+        acc.heel_strike(1_000_000_000);
+        for i in 0..300u64 {
+            acc.add(StanceSample {
+                t_ns: 1_000_000_000 + i * 1_000_000,
+                medial_n: 1000.0 + i as f64,
+                kam_nm: 30.0,
+                kfm_nm: 10.0,
+                quality: 0,
+            });
+        }
+        let step = acc.interrupt().unwrap();
+        assert_eq!(step.quality, flags::STEP_INTERRUPTED);
+        assert_eq!(step.t_toe_off_ns, 1_299_000_000);
+        assert_eq!(step.frames, 300);
+        assert!(!acc.is_active());
+        // Nothing of it is carried into the next stance.
+        acc.heel_strike(2_000_000_000);
+        let next = acc.toe_off(2_600_000_000).unwrap();
+        assert_eq!(next.quality, 0);
+        assert_eq!(next.frames, 0);
+        assert_eq!(next.step_index, step.step_index + 1);
     }
 }

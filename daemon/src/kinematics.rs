@@ -2,8 +2,12 @@
 //!
 //! Owns the low-pass filtering of segment poses, the fixed-capacity history of recent
 //! conditioned samples, and the choice of which sample a plate frame uses. Assumes plate and
-//! kinematics timestamps share one clock. Nothing here allocates: the history is a
-//! `ringbuf` with static storage, owned by the hot thread.
+//! kinematics timestamps share one clock. A frame off the stream's course (`course`) is not
+//! stored; a restart of the stream empties the history and restarts the filters, so no pose
+//! of the old course is ever aligned with a plate frame of the new one. Segments that fail
+//! the plausibility checks (`validate::implausible_segments`) are treated as invalid.
+//! Nothing here allocates: the history is a `ringbuf` with static storage, owned by the hot
+//! thread.
 
 use nalgebra::{Matrix3, Vector3};
 use ringbuf::traits::{Consumer, Observer, RingBuffer};
@@ -11,12 +15,18 @@ use ringbuf::{LocalRb, storage::Array};
 
 use genu_schemas::{KinematicsFrame, SEGMENT_COUNT, Segment, flags};
 
+use crate::course::{CourseLimits, StreamCourse};
 use crate::filter::{BiquadCoefficients, FilterBank, RateEstimate};
 use crate::mechanics::{LegPoses, Pose, orthonormalize};
-use crate::validate::SequenceTracker;
+use crate::validate::{PoseLimits, implausible_segments};
 
-/// Conditioned samples kept. At 200 Hz this is 160 ms, far beyond any useful alignment.
-pub const HISTORY_CAPACITY: usize = 32;
+/// Conditioned samples kept: as many as genud's kinematics queue holds
+/// (`services::Topic::Kinematics`' buffer), because when genud falls behind it drains every
+/// queued pose before the oldest queued plate frame, and that frame must still find its pose
+/// here, as it would offline. At 200 Hz this is 1.28 s, more than the plate queue's backlog.
+pub const HISTORY_CAPACITY: usize = 256;
+const _: () =
+    assert!(HISTORY_CAPACITY >= genu_schemas::services::Topic::Kinematics.qos().max_buffer);
 /// Channels per segment: 3 origin + 9 rotation elements.
 const CHANNELS_PER_SEGMENT: usize = 12;
 const CHANNELS: usize = SEGMENT_COUNT * CHANNELS_PER_SEGMENT;
@@ -30,11 +40,21 @@ pub struct KinematicsSample {
     pub t_ns: u64,
     /// Valid segments, as in [`KinematicsFrame::valid_mask`].
     pub valid_mask: u32,
+    /// Segments the frame marked valid that failed the plausibility checks (not in
+    /// `valid_mask`).
+    pub implausible_mask: u32,
     /// Filtered poses, index = `Segment::index()`.
     pub poses: [Pose; SEGMENT_COUNT],
 }
 
 impl KinematicsSample {
+    /// True when any segment `leg` needs failed the plausibility checks.
+    pub fn leg_implausible(&self, leg: genu_schemas::Leg) -> bool {
+        let [thigh, shank, foot] = Segment::of_leg(leg);
+        let needed = Segment::Pelvis.bit() | thigh.bit() | shank.bit() | foot.bit();
+        self.implausible_mask & needed != 0
+    }
+
     /// The poses a leg needs, or `None` when any of them is invalid.
     pub fn leg_poses(&self, leg: genu_schemas::Leg) -> Option<LegPoses> {
         let [thigh, shank, foot] = Segment::of_leg(leg);
@@ -51,12 +71,14 @@ impl KinematicsSample {
 /// Result of pushing one kinematics frame.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct KinematicsPush {
-    /// Quality bits (sequence problems, invalid segments).
+    /// Quality bits (course, invalid or implausible segments).
     pub quality: u32,
     /// Frames missing before this one.
     pub lost: u64,
-    /// False when the frame was not stored (its time did not advance).
+    /// False when the frame was not stored (it was off the stream's course).
     pub stored: bool,
+    /// True when the stream restarted at this frame: the history was emptied first.
+    pub restarted: bool,
 }
 
 /// Where a plate frame's kinematics came from.
@@ -74,13 +96,15 @@ pub struct KinematicsHistory {
     filter: FilterBank<CHANNELS>,
     rate: RateEstimate,
     cutoff_hz: f64,
-    sequence: SequenceTracker,
+    course: StreamCourse,
+    pose_limits: PoseLimits,
     filtered_mask: u32,
 }
 
 impl KinematicsHistory {
-    /// A history whose filter has `cutoff_hz`; `rate_hz` 0 estimates the rate.
-    pub fn new(cutoff_hz: f64, rate_hz: f64) -> Self {
+    /// A history whose filter has `cutoff_hz`; `rate_hz` 0 estimates the rate. Frames off
+    /// `course` are not stored; segments outside `pose` are treated as invalid.
+    pub fn new(cutoff_hz: f64, rate_hz: f64, course: CourseLimits, pose: PoseLimits) -> Self {
         let rate = RateEstimate::new(rate_hz, 100.0);
         KinematicsHistory {
             ring: LocalRb::default(),
@@ -90,7 +114,8 @@ impl KinematicsHistory {
             )),
             rate,
             cutoff_hz,
-            sequence: SequenceTracker::default(),
+            course: StreamCourse::new(course),
+            pose_limits: pose,
             filtered_mask: 0,
         }
     }
@@ -108,14 +133,18 @@ impl KinematicsHistory {
 
     /// Validates, filters and stores one frame.
     pub fn push(&mut self, frame: &KinematicsFrame) -> KinematicsPush {
-        let check = self.sequence.check(frame.seq, frame.t_ns);
+        let check = self.course.check(frame.seq, frame.t_ns);
         let mut quality = check.quality;
-        if !check.advances_time {
+        if !check.accepted() {
             return KinematicsPush {
                 quality,
-                lost: check.lost,
+                lost: 0,
                 stored: false,
+                restarted: false,
             };
+        }
+        if check.restarts() {
+            self.restart();
         }
         if let Some(hz) = self.rate.observe(frame.t_ns) {
             self.filter
@@ -124,16 +153,28 @@ impl KinematicsHistory {
         let mut sample = KinematicsSample {
             t_ns: frame.t_ns,
             valid_mask: 0,
+            implausible_mask: 0,
             poses: [Pose {
                 origin_m: Vector3::zeros(),
                 rotation: Matrix3::identity(),
             }; SEGMENT_COUNT],
         };
+        let mut usable = 0u32;
+        for (i, segment) in frame.segments.iter().enumerate() {
+            if Pose::from_wire(segment).is_valid_rotation(ROTATION_TOLERANCE) {
+                usable |= frame.valid_mask & (1 << i);
+            }
+        }
+        let origins = frame.segments.map(|s| s.origin_m);
+        sample.implausible_mask = implausible_segments(&origins, usable, &self.pose_limits);
+        if sample.implausible_mask != 0 {
+            quality |= flags::POSE_IMPLAUSIBLE;
+        }
+        usable &= !sample.implausible_mask;
         for i in 0..SEGMENT_COUNT {
             let bit = 1u32 << i;
             let pose = Pose::from_wire(&frame.segments[i]);
-            let usable = frame.valid_mask & bit != 0 && pose.is_valid_rotation(ROTATION_TOLERANCE);
-            if !usable {
+            if usable & bit == 0 {
                 if frame.valid_mask & bit != 0 {
                     quality |= flags::SEGMENT_INVALID;
                 }
@@ -163,9 +204,18 @@ impl KinematicsHistory {
         self.ring.push_overwrite(sample);
         KinematicsPush {
             quality,
-            lost: check.lost,
+            lost: check.lost(),
             stored: true,
+            restarted: check.restarts(),
         }
+    }
+
+    /// Forgets the old course: no stored pose, every segment's filter restarts at its next
+    /// pose, and the rate is learned afresh.
+    fn restart(&mut self) {
+        self.ring.clear();
+        self.filtered_mask = 0;
+        self.rate.restart();
     }
 
     /// The sample for a plate frame at `t_plate_ns`: the newest at or before it, or with
@@ -206,6 +256,7 @@ impl KinematicsHistory {
                 let mut out = *s;
                 out.t_ns = target_ns;
                 out.valid_mask = s.valid_mask & b.valid_mask;
+                out.implausible_mask = s.implausible_mask | b.implausible_mask;
                 for (o, (pa, pb)) in out.poses.iter_mut().zip(s.poses.iter().zip(b.poses.iter())) {
                     o.origin_m = pa.origin_m.lerp(&pb.origin_m, w);
                     o.rotation = orthonormalize(&(pa.rotation * (1.0 - w) + pb.rotation * w));
@@ -234,6 +285,21 @@ mod tests {
     use super::*;
     use genu_schemas::SegmentPose;
 
+    fn history(cutoff_hz: f64) -> KinematicsHistory {
+        KinematicsHistory::new(
+            cutoff_hz,
+            100.0,
+            CourseLimits {
+                max_seq_gap: 100,
+                max_time_jump_ns: 200_000_000,
+            },
+            PoseLimits {
+                max_lab_extent_m: 30.0,
+                max_joint_gap_m: 1.0,
+            },
+        )
+    }
+
     fn frame(seq: u64, t_ns: u64, x: f64) -> KinematicsFrame {
         let mut f = KinematicsFrame {
             seq,
@@ -252,7 +318,7 @@ mod tests {
 
     #[test]
     fn newest_at_or_before_the_plate_time() {
-        let mut h = KinematicsHistory::new(15.0, 100.0);
+        let mut h = history(15.0);
         for i in 0..10u64 {
             assert!(h.push(&frame(i, i * 10_000_000, 0.0)).stored);
         }
@@ -260,7 +326,7 @@ mod tests {
         assert_eq!(a.sample.t_ns, 50_000_000);
         assert_eq!(a.age_ns, 5_000_000);
         assert!(h.sample_at(5, false).is_some());
-        let mut empty = KinematicsHistory::new(15.0, 100.0);
+        let mut empty = history(15.0);
         assert!(empty.sample_at(1, false).is_none());
         empty.push(&frame(0, 100, 0.0));
         assert!(
@@ -271,17 +337,18 @@ mod tests {
 
     #[test]
     fn ring_keeps_the_newest_capacity_samples() {
-        let mut h = KinematicsHistory::new(15.0, 100.0);
-        for i in 0..100u64 {
+        let mut h = history(15.0);
+        for i in 0..300u64 {
             h.push(&frame(i, i * 10_000_000, 0.0));
         }
         assert_eq!(h.len(), HISTORY_CAPACITY);
-        assert!(h.sample_at(50 * 10_000_000, false).is_none());
+        assert!(h.sample_at(40 * 10_000_000, false).is_none());
+        assert!(h.sample_at(50 * 10_000_000, false).is_some());
     }
 
     #[test]
     fn interpolation_lands_one_period_back() {
-        let mut h = KinematicsHistory::new(40.0, 100.0);
+        let mut h = history(40.0);
         // Constant velocity 1 m/s along x: a linear signal through a unity-DC filter
         // lags by the group delay, but stays linear between samples.
         for i in 0..50u64 {
@@ -301,7 +368,7 @@ mod tests {
 
     #[test]
     fn bad_segments_are_invalid_and_bad_time_is_not_stored() {
-        let mut h = KinematicsHistory::new(15.0, 100.0);
+        let mut h = history(15.0);
         h.push(&frame(0, 0, 0.0));
         let mut f = frame(1, 10_000_000, 0.0);
         f.segments[Segment::ShankRight.index()].origin_m[0] = f64::NAN;
@@ -314,5 +381,60 @@ mod tests {
         let back = h.push(&frame(2, 5_000_000, 0.0));
         assert!(!back.stored);
         assert_ne!(back.quality & flags::NON_MONOTONIC_TIME, 0);
+    }
+
+    #[test]
+    fn a_displaced_segment_is_implausible_and_never_filtered() {
+        let mut h = history(15.0);
+        h.push(&frame(0, 0, 0.0));
+        let mut f = frame(1, 10_000_000, 0.0);
+        f.segments[Segment::ShankRight.index()].origin_m[0] = 1e9;
+        let r = h.push(&f);
+        assert_eq!(r.quality, flags::POSE_IMPLAUSIBLE | flags::SEGMENT_INVALID);
+        let s = h.sample_at(10_000_000, false).unwrap().sample;
+        assert!(s.leg_implausible(genu_schemas::Leg::Right));
+        assert!(s.leg_poses(genu_schemas::Leg::Right).is_none());
+        assert!(s.leg_poses(genu_schemas::Leg::Left).is_some());
+        // The next sound frame restarts the shank's filter at its own pose, not at 1e9 m.
+        h.push(&frame(2, 20_000_000, 0.0));
+        let s = h.sample_at(20_000_000, false).unwrap().sample;
+        let shank = s.leg_poses(genu_schemas::Leg::Right).unwrap().shank;
+        assert!(shank.origin_m.x.abs() < 1e-9, "{}", shank.origin_m.x);
+    }
+
+    #[test]
+    fn a_lone_wild_time_stamp_is_not_stored_and_not_the_reference() {
+        let mut h = history(15.0);
+        for i in 0..10u64 {
+            h.push(&frame(i, i * 10_000_000, 0.0));
+        }
+        let wild = h.push(&frame(10, u64::MAX, 0.0));
+        assert!(!wild.stored);
+        assert_ne!(wild.quality & flags::STREAM_OUTLIER, 0);
+        for i in 11..20u64 {
+            let r = h.push(&frame(i, i * 10_000_000, 0.0));
+            assert!(r.stored && !r.restarted, "{i}: {r:?}");
+        }
+        assert_eq!(
+            h.sample_at(195_000_000, false).unwrap().sample.t_ns,
+            190_000_000
+        );
+    }
+
+    #[test]
+    fn a_restarted_stream_empties_the_history() {
+        let mut h = history(15.0);
+        for i in 0..10u64 {
+            h.push(&frame(i, 1_000_000_000 + i * 10_000_000, 0.0));
+        }
+        // A new publisher: seq from 0 again, its clock behind the old one.
+        assert!(!h.push(&frame(0, 500_000_000, 0.0)).stored);
+        let r = h.push(&frame(1, 510_000_000, 0.0));
+        assert!(r.stored && r.restarted);
+        assert_eq!(h.len(), 1);
+        assert!(
+            h.sample_at(2_000_000_000, false)
+                .is_some_and(|a| a.sample.t_ns == 510_000_000)
+        );
     }
 }

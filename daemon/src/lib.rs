@@ -21,6 +21,7 @@ pub mod alloc_count;
 pub mod assign;
 pub mod config;
 pub mod contact;
+pub mod course;
 pub mod filter;
 pub mod gait;
 pub mod kinematics;

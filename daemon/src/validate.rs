@@ -1,71 +1,12 @@
-//! Input validation (DESIGN §5.1): sequence and time checks per stream, and plausibility
-//! checks per plate reading.
+//! Input plausibility (DESIGN §5.1): per plate reading (finite, force range, COP on the
+//! plate or near a foot) and per kinematics frame (segments inside the lab, joints joined).
+//! The seq and time checks of each stream live in `course`.
 //!
 //! Owns the decision of what is bad and what to substitute; never panics and never drops a
-//! frame. A bad value becomes a quality bit plus a safe substitute (zero load, held COP),
-//! so the frame still yields its one output.
+//! frame. A bad value becomes a quality bit plus a safe substitute (zero load, held COP, a
+//! segment treated as invalid), so the frame still yields its one output.
 
-use genu_schemas::{PlateReading, flags};
-
-/// Verdict on one frame's `seq` and `t_ns`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct SequenceCheck {
-    /// Quality bits to set (`duplicate_seq`, `seq_gap`, `non_monotonic_time`).
-    pub quality: u32,
-    /// Frames missing before this one, by seq.
-    pub lost: u64,
-    /// False when the frame must not advance filters and gait state (its time is not new).
-    pub advances_time: bool,
-}
-
-/// Tracks one stream's `seq` and `t_ns`.
-#[derive(Debug, Clone, Copy, Default)]
-pub struct SequenceTracker {
-    last_seq: Option<u64>,
-    last_t_ns: Option<u64>,
-}
-
-impl SequenceTracker {
-    /// Checks a frame and remembers it.
-    ///
-    /// A seq that repeats or goes backwards is flagged `duplicate_seq`; when its time is new
-    /// it is still processed, because that is what a restarted publisher looks like (seq
-    /// back to 0, clock still running). A time that does not advance is flagged and the
-    /// frame does not touch the state, so a replayed duplicate cannot corrupt the filters.
-    pub fn check(&mut self, seq: u64, t_ns: u64) -> SequenceCheck {
-        let mut quality = 0;
-        let mut lost = 0;
-        match self.last_seq {
-            Some(last) if seq <= last => quality |= flags::DUPLICATE_SEQ,
-            Some(last) if seq > last + 1 => {
-                quality |= flags::SEQ_GAP;
-                lost = seq - last - 1;
-            }
-            _ => {}
-        }
-        let advances_time = match self.last_t_ns {
-            Some(last) if t_ns <= last => {
-                quality |= flags::NON_MONOTONIC_TIME;
-                false
-            }
-            _ => true,
-        };
-        self.last_seq = Some(seq);
-        if advances_time {
-            self.last_t_ns = Some(t_ns);
-        }
-        SequenceCheck {
-            quality,
-            lost,
-            advances_time,
-        }
-    }
-
-    /// Time of the last frame that advanced time.
-    pub fn last_t_ns(&self) -> Option<u64> {
-        self.last_t_ns
-    }
-}
+use genu_schemas::{Leg, PlateReading, SEGMENT_COUNT, Segment, flags};
 
 /// A convex plate surface in the lab XY plane, with a tolerance margin.
 #[derive(Debug, Clone, Copy)]
@@ -122,6 +63,9 @@ pub struct PlateLimits {
     pub max_force_n: f64,
     /// Vertical force below which the COP is not checked (it is meaningless), N.
     pub loaded_threshold_n: f64,
+    /// With no plate surface configured, a loaded COP further than this from every known
+    /// foot (XY) is implausible, m.
+    pub cop_foot_max_m: f64,
 }
 
 /// A reading after validation, with what was wrong with it.
@@ -135,11 +79,13 @@ pub struct CheckedReading {
     pub hold_cop: bool,
 }
 
-/// Validates one plate reading.
+/// Validates one plate reading. `feet_xy` are the feet's origins in the lab XY plane where
+/// the kinematics know them; they stand in for the plate surface when none is configured.
 pub fn check_plate(
     reading: &PlateReading,
     limits: &PlateLimits,
     bounds: Option<&PlateBounds>,
+    feet_xy: &[Option<[f64; 2]>; 2],
 ) -> CheckedReading {
     let mut quality = 0;
     if reading.flags & flags::PLATE_INVALID != 0 {
@@ -162,11 +108,14 @@ pub fn check_plate(
     if magnitude > limits.max_force_n {
         return zero_load(quality | flags::FORCE_RANGE);
     }
+    let [x, y, _] = reading.cop_m;
+    let cop_outside = f[2] > limits.loaded_threshold_n
+        && match bounds {
+            Some(b) => !b.contains(x, y),
+            None => far_from_every_foot(x, y, feet_xy, limits.cop_foot_max_m),
+        };
     let mut hold_cop = false;
-    if f[2] > limits.loaded_threshold_n
-        && let Some(b) = bounds
-        && !b.contains(reading.cop_m[0], reading.cop_m[1])
-    {
+    if cop_outside {
         quality |= flags::COP_OUTSIDE;
         hold_cop = true;
     }
@@ -175,6 +124,58 @@ pub fn check_plate(
         quality,
         hold_cop,
     }
+}
+
+/// True when at least one foot is known and the COP is further than `max_m` from all of
+/// them. A foot carries its own COP within about a foot length of the ankle; a plate under
+/// both feet carries the combined COP on the line between them.
+fn far_from_every_foot(x: f64, y: f64, feet_xy: &[Option<[f64; 2]>; 2], max_m: f64) -> bool {
+    let mut known = feet_xy.iter().flatten().peekable();
+    known.peek().is_some() && known.all(|foot| (x - foot[0]).hypot(y - foot[1]) > max_m)
+}
+
+/// Limits a segment pose must respect.
+#[derive(Debug, Clone, Copy)]
+pub struct PoseLimits {
+    /// A segment origin further than this from the lab origin along any axis is outside any
+    /// plausible capture volume, m.
+    pub max_lab_extent_m: f64,
+    /// Neighbouring segments' origins (pelvis–thigh, thigh–shank, shank–foot) further apart
+    /// than this cannot belong to one body, m.
+    pub max_joint_gap_m: f64,
+}
+
+/// The segments (as a `valid_mask`-style bit set) that are implausible among those in
+/// `usable`, given each segment's origin. A segment outside the lab volume is implausible;
+/// of two joined segments too far apart, the distal one is, unless the proximal one already
+/// was (so one displaced segment does not condemn its healthy neighbour too).
+pub fn implausible_segments(
+    origins_m: &[[f64; 3]; SEGMENT_COUNT],
+    usable: u32,
+    limits: &PoseLimits,
+) -> u32 {
+    let mut implausible = 0;
+    for (i, o) in origins_m.iter().enumerate() {
+        if usable & (1 << i) != 0 && o.iter().any(|v| v.abs() > limits.max_lab_extent_m) {
+            implausible |= 1 << i;
+        }
+    }
+    for leg in Leg::BOTH {
+        let [thigh, shank, foot] = Segment::of_leg(leg);
+        for (proximal, distal) in [(Segment::Pelvis, thigh), (thigh, shank), (shank, foot)] {
+            let both = proximal.bit() | distal.bit();
+            if usable & both != both || implausible & both != 0 {
+                continue;
+            }
+            let (a, b) = (origins_m[proximal.index()], origins_m[distal.index()]);
+            let gap_m =
+                ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt();
+            if gap_m > limits.max_joint_gap_m {
+                implausible |= distal.bit();
+            }
+        }
+    }
+    implausible
 }
 
 fn zero_load(quality: u32) -> CheckedReading {
@@ -202,31 +203,9 @@ mod tests {
     const LIMITS: PlateLimits = PlateLimits {
         max_force_n: 10_000.0,
         loaded_threshold_n: 20.0,
+        cop_foot_max_m: 0.6,
     };
-
-    #[test]
-    fn sequence_checks() {
-        let mut s = SequenceTracker::default();
-        assert_eq!(s.check(0, 100).quality, 0);
-        assert_eq!(s.check(1, 200).quality, 0);
-        let dup = s.check(1, 200);
-        assert_eq!(
-            dup.quality,
-            flags::DUPLICATE_SEQ | flags::NON_MONOTONIC_TIME
-        );
-        assert!(!dup.advances_time);
-        let back = s.check(2, 150);
-        assert_eq!(back.quality, flags::NON_MONOTONIC_TIME);
-        assert!(!back.advances_time);
-        let gap = s.check(6, 300);
-        assert_eq!(gap.quality, flags::SEQ_GAP);
-        assert_eq!(gap.lost, 3);
-        // A restarted publisher: seq back to 0, time still advancing.
-        let restart = s.check(0, 400);
-        assert_eq!(restart.quality, flags::DUPLICATE_SEQ);
-        assert!(restart.advances_time);
-        assert_eq!(s.check(1, 500).quality, 0);
-    }
+    const NO_FEET: [Option<[f64; 2]>; 2] = [None, None];
 
     #[test]
     fn non_finite_and_huge_forces_become_zero_load() {
@@ -235,17 +214,19 @@ mod tests {
             reading([0.0, 0.0, f64::INFINITY], [0.0; 3]),
             reading([0.0, 0.0, 700.0], [f64::NAN, 0.0, 0.0]),
         ] {
-            let c = check_plate(&bad, &LIMITS, None);
+            let c = check_plate(&bad, &LIMITS, None, &NO_FEET);
             assert_eq!(c.quality, flags::NON_FINITE);
             assert_eq!(c.reading.force_n, [0.0; 3]);
         }
-        let c = check_plate(&reading([0.0, 0.0, 2e4], [0.0; 3]), &LIMITS, None);
+        let c = check_plate(&reading([0.0, 0.0, 2e4], [0.0; 3]), &LIMITS, None, &NO_FEET);
         assert_eq!(c.quality, flags::FORCE_RANGE);
         assert_eq!(c.reading.force_n, [0.0; 3]);
         let mut flagged = reading([0.0, 0.0, 700.0], [0.0; 3]);
         flagged.flags = flags::PLATE_INVALID;
         assert_eq!(
-            check_plate(&flagged, &LIMITS, None).reading.force_n,
+            check_plate(&flagged, &LIMITS, None, &NO_FEET)
+                .reading
+                .force_n,
             [0.0; 3]
         );
     }
@@ -262,6 +243,7 @@ mod tests {
             &reading([0.0, 0.0, 700.0], [0.9, 0.8, 0.0]),
             &LIMITS,
             Some(&b),
+            &NO_FEET,
         );
         assert_eq!(out.quality, flags::COP_OUTSIDE);
         assert!(out.hold_cop);
@@ -270,7 +252,63 @@ mod tests {
             &reading([0.0, 0.0, 5.0], [9.0, 9.0, 0.0]),
             &LIMITS,
             Some(&b),
+            &NO_FEET,
         );
         assert_eq!(idle.quality, 0);
+    }
+
+    #[test]
+    fn without_a_surface_the_cop_must_be_near_a_foot() {
+        let feet = [Some([0.0, -0.1]), Some([0.4, 0.1])];
+        let check = |cop: [f64; 3], feet: &[Option<[f64; 2]>; 2]| {
+            check_plate(&reading([0.0, 0.0, 700.0], cop), &LIMITS, None, feet).quality
+        };
+        assert_eq!(check([0.15, -0.08, 0.0], &feet), 0);
+        // Between the feet in double support, on a plate under both.
+        assert_eq!(check([0.2, 0.0, 0.0], &feet), 0);
+        assert_eq!(check([10.0, 0.0, 0.0], &feet), flags::COP_OUTSIDE);
+        // One foot unknown: the other still counts; none known: nothing to check against.
+        assert_eq!(
+            check([10.0, 0.0, 0.0], &[None, feet[1]]),
+            flags::COP_OUTSIDE
+        );
+        assert_eq!(check([10.0, 0.0, 0.0], &NO_FEET), 0);
+    }
+
+    #[test]
+    fn displaced_segments_are_implausible_and_only_they() {
+        const LIMITS: PoseLimits = PoseLimits {
+            max_lab_extent_m: 30.0,
+            max_joint_gap_m: 1.0,
+        };
+        // Pelvis, right thigh/shank/foot, left thigh/shank/foot of an upright subject.
+        let upright = [
+            [0.0, 0.0, 0.9],
+            [0.0, -0.1, 0.85],
+            [0.0, -0.1, 0.45],
+            [0.0, -0.1, 0.08],
+            [0.0, 0.1, 0.85],
+            [0.0, 0.1, 0.45],
+            [0.0, 0.1, 0.08],
+        ];
+        let all = (1 << SEGMENT_COUNT) - 1;
+        assert_eq!(implausible_segments(&upright, all, &LIMITS), 0);
+        let mut shank_far = upright;
+        shank_far[Segment::ShankRight.index()][0] = 1e9;
+        assert_eq!(
+            implausible_segments(&shank_far, all, &LIMITS),
+            Segment::ShankRight.bit()
+        );
+        let mut thigh_off = upright;
+        thigh_off[Segment::ThighLeft.index()][1] = 2.5;
+        assert_eq!(
+            implausible_segments(&thigh_off, all, &LIMITS),
+            Segment::ThighLeft.bit()
+        );
+        // Unusable segments (invalid, occluded) are not judged.
+        assert_eq!(
+            implausible_segments(&shank_far, all & !Segment::ShankRight.bit(), &LIMITS),
+            0
+        );
     }
 }

@@ -46,6 +46,23 @@ pub const MUSCLE_RANGE: u32 = 1 << 14;
 /// envelope) but are not certified within 5 % (or 1 N) of the true extremes this frame.
 pub const ENVELOPE_APPROXIMATE: u32 = 1 << 15;
 
+/// The frame's `seq` or `t_ns` lay far off its stream's course (seq repeating, going back
+/// or jumping more than `max_seq_gap`; time not advancing, jumping more than
+/// `max_time_jump_ms`, or more than half a period off the line its seq predicts). The frame
+/// was rejected: the last state is republished under its seq, and it never becomes the
+/// stream's reference. The reason bit comes with it where there is one (`duplicate_seq`,
+/// `non_monotonic_time`, `seq_gap`).
+pub const STREAM_OUTLIER: u32 = 1 << 20;
+/// A discontinuity at this frame: the plate stream restarted (an off-course frame was followed
+/// by one that continues it: a new seq and time base), the kinematics stream restarted, or
+/// kinematics went silent past `kinematics_max_age_ms` in a stance. Every open stance was
+/// ended and published with `step_interrupted`; the restarted stream's conditioning was reset.
+pub const STREAM_RESTART: u32 = 1 << 21;
+/// A segment lay outside the plausible lab volume (`max_lab_extent_m`) or further than
+/// `max_joint_gap_m` from its neighbour: the leg's poses were treated as invalid (with
+/// `segment_invalid`) and never entered the pose filters.
+pub const POSE_IMPLAUSIBLE: u32 = 1 << 22;
+
 /// Frame bits that say nothing about a step's own numbers and are not carried into
 /// `StepEvent::quality`: a step's peaks and impulse use neither the plate-presence of the
 /// other frames nor the envelope.
@@ -57,8 +74,15 @@ pub const NOT_CARRIED_TO_STEPS: u32 = NO_PLATE | ENVELOPE_APPROXIMATE;
 pub const STEP_SHORT: u32 = 1 << 16;
 /// The stance trace overflowed its buffer and was decimated: peak times are approximate.
 pub const STEP_DECIMATED: u32 = 1 << 17;
-/// Some of the stance's frames were stale and left out of the peaks.
+/// Some of the stance's frames had no usable pose for the leg (a segment invalid or
+/// implausible) and were left out of the peaks. (Kinematics gone stale end the stance
+/// instead: `step_interrupted`.)
 pub const STEP_HAD_STALE: u32 = 1 << 18;
+
+/// The stance was ended by a discontinuity in either stream (see `stream_restart`), not by a
+/// toe-off: its numbers cover only part of a stance. Never joined to the next stance, and
+/// never to be scored as a step.
+pub const STEP_INTERRUPTED: u32 = 1 << 19;
 
 /// Bits that make a frame unusable for step peaks.
 pub const EXCLUDE_FROM_PEAKS: u32 = STALE_KINEMATICS | NO_KINEMATICS | SEGMENT_INVALID;
@@ -98,6 +122,10 @@ pub const QUALITY_NAMES: &[(u32, &str)] = &[
     (STEP_SHORT, "step_short"),
     (STEP_DECIMATED, "step_decimated"),
     (STEP_HAD_STALE, "step_had_stale"),
+    (STEP_INTERRUPTED, "step_interrupted"),
+    (STREAM_OUTLIER, "stream_outlier"),
+    (STREAM_RESTART, "stream_restart"),
+    (POSE_IMPLAUSIBLE, "pose_implausible"),
 ];
 
 /// The names of the bits set in `quality`, joined with `|`; `clean` for 0.

@@ -283,7 +283,7 @@ pub struct KneeLoadFrame {
 pub struct StepEvent {
     /// [`Leg`] as u32: 0 right, 1 left.
     pub leg: u32,
-    /// Quality bits: the OR of the stance's frame bits, plus [`flags::STEP_TRUNCATED`] etc.
+    /// Quality bits: the OR of the stance's frame bits, plus the step bits ([`flags::STEP_SHORT`], [`flags::STEP_INTERRUPTED`], …).
     pub quality: u32,
     /// Per-leg step counter since genud started.
     pub step_index: u64,
@@ -314,7 +314,7 @@ pub struct StepEvent {
 /// genud's health, published at 1 Hz.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("genu::DaemonStatus/v1")]
+#[type_name("genu::DaemonStatus/v2")]
 pub struct DaemonStatus {
     /// Status message counter.
     pub seq: u64,
@@ -336,6 +336,14 @@ pub struct DaemonStatus {
     pub stale: u64,
     /// Leg solves that took a fallback path (cold, Clarabel, held, failed).
     pub fallbacks: u64,
+    /// Kinematics frames with a fault (off course, invalid or implausible segment).
+    pub kinematics_rejected: u64,
+    /// Frames of either stream rejected as far off their stream's course (`stream_outlier`).
+    pub outliers: u64,
+    /// Discontinuities: restarts of either stream, and kinematics falling silent in a stance.
+    pub discontinuities: u64,
+    /// Step events ended by a discontinuity (`step_interrupted`), of `steps_out`.
+    pub steps_interrupted: u64,
     /// Knee-load or step sends that iceoryx2 refused (then `frames_out` < `frames_in`).
     pub publish_errors: u64,
     /// Frames whose receive→publish time exceeded the solver budget.
@@ -381,7 +389,7 @@ const _: () = {
     assert!(size_of::<LegLoad>() == 72 + 32 + 80 + 8 + 8 + 16);
     assert!(size_of::<KneeLoadFrame>() == 40 + 2 * size_of::<LegLoad>());
     assert!(size_of::<StepEvent>() == 96);
-    assert!(size_of::<DaemonStatus>() == 8 * 20 + 8 + 8 + 16);
+    assert!(size_of::<DaemonStatus>() == 8 * 24 + 8 + 8 + 16);
     assert!(align_of::<ForcePlateFrame>() == 8);
     assert!(align_of::<KinematicsFrame>() == 8);
     assert!(align_of::<KneeLoadFrame>() == 8);
@@ -407,7 +415,10 @@ mod tests {
             ]
         };
         for n in names {
-            assert!(n.starts_with("genu::") && n.ends_with("/v1"), "{n}");
+            assert!(
+                n.starts_with("genu::") && (n.ends_with("/v1") || n.ends_with("/v2")),
+                "{n}"
+            );
         }
     }
 

@@ -65,6 +65,10 @@ pub fn to_json(s: &DaemonStatus, prefix: &str) -> serde_json::Value {
         "rejected": s.rejected,
         "stale": s.stale,
         "fallbacks": s.fallbacks,
+        "kinematics_rejected": s.kinematics_rejected,
+        "outliers": s.outliers,
+        "discontinuities": s.discontinuities,
+        "steps_interrupted": s.steps_interrupted,
         "publish_errors": s.publish_errors,
         "deadline_misses": s.deadline_misses,
         "latency_records_dropped": s.latency_records_dropped,
@@ -92,6 +96,7 @@ fn to_text(s: &DaemonStatus, prefix: &str) -> String {
         "genud on prefix {prefix}: up {:.1} s, wait {}, config {:016x}\n\
          frames in {} / out {}, kinematics {}, steps {}\n\
          gaps {}, rejected {}, stale {}, deadline misses {}, fallbacks {}, publish errors {}\n\
+         kinematics rejected {}, outliers {}, discontinuities {}, interrupted steps {}\n\
          receive→publish latency (last second): p50 {:.1} µs, p99 {:.1} µs, p99.9 {:.1} µs, max {:.1} µs\n\
          allocations after warm-up: genu hot loop {}, inside iceoryx2 sends {}; knee_load subscribers {}\n",
         s.uptime_ns as f64 * 1e-9,
@@ -107,6 +112,10 @@ fn to_text(s: &DaemonStatus, prefix: &str) -> String {
         s.deadline_misses,
         s.fallbacks,
         s.publish_errors,
+        s.kinematics_rejected,
+        s.outliers,
+        s.discontinuities,
+        s.steps_interrupted,
         us(s.latency_p50_ns),
         us(s.latency_p99_ns),
         us(s.latency_p999_ns),

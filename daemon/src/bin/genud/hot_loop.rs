@@ -70,6 +70,8 @@ pub struct HotLoop {
     frames_out: u64,
     steps_out: u64,
     deadline_misses: u64,
+    /// `FaultCounts::revision` last copied into the shared counters.
+    faults_published: u64,
 }
 
 impl HotLoop {
@@ -108,6 +110,7 @@ impl HotLoop {
             frames_out: 0,
             steps_out: 0,
             deadline_misses: 0,
+            faults_published: 0,
         })
     }
 
@@ -281,7 +284,7 @@ impl HotLoop {
         }
     }
 
-    fn publish_counters(&self) {
+    fn publish_counters(&mut self) {
         let p = self.pipeline.counters();
         let c = &self.counters;
         SharedCounters::set(&c.frames_in, p.frames_in);
@@ -292,6 +295,22 @@ impl HotLoop {
         SharedCounters::set(&c.rejected, p.rejected);
         SharedCounters::set(&c.stale, p.stale);
         SharedCounters::set(&c.fallbacks, p.fallbacks);
+        SharedCounters::set(&c.kinematics_rejected, p.kinematics_rejected);
+        SharedCounters::set(&c.outliers, p.outliers);
+        SharedCounters::set(&c.discontinuities, p.discontinuities);
+        SharedCounters::set(&c.steps_interrupted, p.steps_interrupted);
         SharedCounters::set(&c.deadline_misses, self.deadline_misses);
+        let faults = self.pipeline.fault_counts();
+        if faults.revision != self.faults_published {
+            // Only when a count moved: bad input is the exception, so this costs nothing on
+            // a clean stream.
+            self.faults_published = faults.revision;
+            for (shared, count) in c.plate_faults.iter().zip(faults.plate) {
+                SharedCounters::set(shared, count);
+            }
+            for (shared, count) in c.kinematics_faults.iter().zip(faults.kinematics) {
+                SharedCounters::set(shared, count);
+            }
+        }
     }
 }

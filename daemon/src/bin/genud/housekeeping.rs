@@ -1,5 +1,5 @@
 //! The housekeeping thread: turns latency records into percentiles (hdrhistogram), publishes
-//! `DaemonStatus` at 1 Hz, and cleans up the resources of dead nodes, so that a crashed
+//! `DaemonStatus` at 1 Hz, writes the rate-limited bad-input warnings, and cleans up the resources of dead nodes, so that a crashed
 //! client never leaves the daemon's publishers counting a ghost subscriber.
 
 use std::sync::Arc;
@@ -12,6 +12,7 @@ use genu_schemas::ports::Session;
 
 use crate::ShellError;
 use crate::stats::{self, LatencyConsumer, SharedCounters};
+use crate::warnings::FaultWarnings;
 use genu_daemon::alloc_count;
 
 const POLL: Duration = Duration::from_millis(100);
@@ -45,6 +46,7 @@ impl Housekeeping {
         let mut last_status = Instant::now();
         let mut last_cleanup = Instant::now();
         let mut seq = 0u64;
+        let mut warnings = FaultWarnings::new();
         while !self.counters.shutdown_requested() {
             std::thread::sleep(POLL);
             stats::drain_latencies(&mut self.latency, |ns| {
@@ -68,6 +70,7 @@ impl Housekeeping {
                 tracing::debug!(?status, "status");
                 seq += 1;
                 window.reset();
+                warnings.report(&self.counters, Instant::now());
                 last_status = Instant::now();
             }
         }
@@ -101,6 +104,10 @@ impl Housekeeping {
             rejected: get(&c.rejected),
             stale: get(&c.stale),
             fallbacks: get(&c.fallbacks),
+            kinematics_rejected: get(&c.kinematics_rejected),
+            outliers: get(&c.outliers),
+            discontinuities: get(&c.discontinuities),
+            steps_interrupted: get(&c.steps_interrupted),
             publish_errors: get(&c.publish_errors),
             deadline_misses: get(&c.deadline_misses),
             latency_records_dropped: get(&c.latency_records_dropped),

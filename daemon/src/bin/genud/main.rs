@@ -8,6 +8,7 @@ mod hot_loop;
 mod housekeeping;
 mod realtime;
 mod stats;
+mod warnings;
 
 use std::path::PathBuf;
 use std::sync::Arc;

@@ -21,6 +21,14 @@ pub struct SharedCounters {
     pub rejected: AtomicU64,
     pub stale: AtomicU64,
     pub fallbacks: AtomicU64,
+    pub kinematics_rejected: AtomicU64,
+    pub outliers: AtomicU64,
+    pub discontinuities: AtomicU64,
+    pub steps_interrupted: AtomicU64,
+    /// Frames by fault kind (index = quality bit), plate and kinematics streams: what the
+    /// housekeeping thread's rate-limited warnings report.
+    pub plate_faults: [AtomicU64; 32],
+    pub kinematics_faults: [AtomicU64; 32],
     pub deadline_misses: AtomicU64,
     pub latency_records_dropped: AtomicU64,
     pub publish_errors: AtomicU64,

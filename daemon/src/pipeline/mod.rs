@@ -1,0 +1,426 @@
+//! The per-frame pipeline (DESIGN §5): validate → condition → align → assign → mechanics →
+//! contact estimators → gait, one [`KneeLoadFrame`] out for every [`ForcePlateFrame`] in.
+//!
+//! Pure and deterministic: time comes only from the frames, there is no I/O, and after
+//! [`Pipeline::new`] nothing allocates. The same type runs live in genud, offline in
+//! `genu analyze`, in tests and in benches.
+//!
+//! Each loaded leg with kinematics is solved by static optimisation over the gait2392 muscles
+//! (`static_opt`); its contact forces are `point_contact` with muscles. Swing legs carry no
+//! contact force and no solver run.
+//!
+//! One file per job: `boundary` decides where each stream's course breaks (outliers,
+//! restarts) and what that ends; `plates` validates, conditions and assigns the plate
+//! readings; `leg` turns one leg's poses and load into its [`LegLoad`]; `steps` follows each
+//! leg's stances into [`StepEvent`]s. This file wires them in order.
+
+mod boundary;
+mod leg;
+mod plates;
+mod steps;
+#[cfg(test)]
+mod tests;
+
+use genu_schemas::{
+    ForcePlateFrame, KinematicsFrame, KneeLoadFrame, Leg, MAX_PLATES, StepEvent, flags,
+};
+
+use crate::assign::PlateAssigner;
+use crate::config::Config;
+use crate::contact::{ContactGeometry, MlRatioModel};
+use crate::course::{CourseLimits, StreamCourse};
+use crate::filter::{BiquadCoefficients, RateEstimate};
+use crate::gait::{StanceDetector, StepAccumulator};
+use crate::kinematics::KinematicsHistory;
+use crate::muscles::{ModelError, MuscleModel};
+use crate::qp::QpError;
+use crate::static_opt::{LegLoadInput, StaticOptimisation};
+use crate::validate::{PlateBounds, PlateLimits, PoseLimits};
+
+use plates::PlateConditioner;
+
+/// Time as the shell sees it during one frame. The pipeline reads no clock of its own: live,
+/// genud's clock bounds the solvers and times them; offline and in tests, [`NoClock`].
+pub trait FrameClock {
+    /// True once the frame's budget is spent: the solvers stop and fall back. Polled between
+    /// working-set changes.
+    fn budget_spent(&mut self) -> bool;
+    /// Monotonic time, ns, used only to report each leg's `solve_ns`.
+    fn now_ns(&mut self) -> u64;
+}
+
+/// No budget and no clock: nothing stops early, and `solve_ns` is 0. Keeps the output a pure
+/// function of the input (offline analysis, tests).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct NoClock;
+
+impl FrameClock for NoClock {
+    fn budget_spent(&mut self) -> bool {
+        false
+    }
+
+    fn now_ns(&mut self) -> u64 {
+        0
+    }
+}
+
+/// Bits that describe a bad plate frame (counted as `rejected`).
+const INPUT_FAULTS: u32 = flags::NON_FINITE
+    | flags::FORCE_RANGE
+    | flags::COP_OUTSIDE
+    | flags::NON_MONOTONIC_TIME
+    | flags::DUPLICATE_SEQ
+    | flags::PLATE_FLAGGED
+    | flags::STREAM_OUTLIER;
+
+/// Bits counted by kind in [`FaultCounts`], for the shell's rate-limited warnings: what a
+/// source or its wiring got wrong, not what the solver did with good input.
+pub const COUNTED_FAULTS: u32 = INPUT_FAULTS
+    | flags::SEQ_GAP
+    | flags::STALE_KINEMATICS
+    | flags::SEGMENT_INVALID
+    | flags::STREAM_RESTART
+    | flags::POSE_IMPLAUSIBLE;
+
+/// Why a pipeline could not be built.
+#[derive(Debug, thiserror::Error)]
+pub enum PipelineError {
+    /// The muscle model did not load.
+    #[error(transparent)]
+    Model(#[from] ModelError),
+    /// The static-optimisation problem could not be sized for the model.
+    #[error("static optimisation: {0}")]
+    Qp(#[from] QpError),
+}
+
+/// Frames counted per quality bit (index = bit position), for the bits in
+/// [`COUNTED_FAULTS`].
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct FaultCounts {
+    /// Plate frames whose frame or leg quality carried each bit.
+    pub plate: [u64; 32],
+    /// Kinematics frames whose push carried each bit.
+    pub kinematics: [u64; 32],
+    /// Bumped whenever any count above changes, so a shell can copy them only then.
+    pub revision: u64,
+}
+
+impl FaultCounts {
+    fn count(counts: &mut [u64; 32], revision: &mut u64, quality: u32) {
+        let mut bits = quality & COUNTED_FAULTS;
+        if bits == 0 {
+            return;
+        }
+        *revision += 1;
+        while bits != 0 {
+            let bit = bits.trailing_zeros();
+            counts[bit as usize] += 1;
+            bits &= bits - 1;
+        }
+    }
+}
+
+/// Counters the pipeline keeps; the shell publishes them in `DaemonStatus`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct PipelineCounters {
+    /// Plate frames processed.
+    pub frames_in: u64,
+    /// Plate frames missing by seq.
+    pub gaps: u64,
+    /// Plate frames with an input fault bit.
+    pub rejected: u64,
+    /// Frames where a computed leg had stale or no kinematics.
+    pub stale: u64,
+    /// Kinematics frames received.
+    pub kinematics_in: u64,
+    /// Kinematics frames missing by seq.
+    pub kinematics_gaps: u64,
+    /// Kinematics frames with a fault (off course, invalid or implausible segment).
+    pub kinematics_rejected: u64,
+    /// Frames of either stream rejected as off their stream's course.
+    pub outliers: u64,
+    /// Discontinuities: restarts of either stream, and kinematics going silent in a stance.
+    pub discontinuities: u64,
+    /// Step events produced.
+    pub steps: u64,
+    /// Of those, stances ended by a discontinuity (`step_interrupted`).
+    pub steps_interrupted: u64,
+    /// Leg solves that took a fallback path (cold, Clarabel, held, failed).
+    pub fallbacks: u64,
+}
+
+/// What one plate frame produced.
+#[derive(Debug, Clone, Copy)]
+pub struct PlateOutput {
+    /// The knee-load frame to publish (its `t_publish_ns` is left for the shell to stamp).
+    pub frame: KneeLoadFrame,
+    /// Steps completed at this frame, `[right, left]`.
+    pub steps: [Option<StepEvent>; 2],
+}
+
+/// Per-leg gait state.
+#[derive(Debug, Clone)]
+struct LegState {
+    detector: StanceDetector,
+    steps: StepAccumulator,
+}
+
+/// The pipeline.
+pub struct Pipeline {
+    legs_enabled: [bool; 2],
+    geometry: ContactGeometry,
+    ml_ratio: MlRatioModel,
+    constant_split_medial: f64,
+    body_weight_n: f64,
+    height_m: f64,
+    max_age_ns: u64,
+    interpolate: bool,
+    stance_threshold_n: f64,
+    limits: PlateLimits,
+    bounds: [Option<PlateBounds>; MAX_PLATES],
+    grf_cutoff_hz: f64,
+    plate_rate: RateEstimate,
+    plates: [PlateConditioner; MAX_PLATES],
+    plate_course: StreamCourse,
+    kinematics: KinematicsHistory,
+    /// Set when the kinematics stream restarted since the last plate frame.
+    kinematics_restarted: bool,
+    assigner: PlateAssigner,
+    legs: [LegState; 2],
+    last_output: KneeLoadFrame,
+    counters: PipelineCounters,
+    faults: FaultCounts,
+    statics: StaticOptimisation,
+    last_static_inputs: [Option<LegLoadInput>; 2],
+}
+
+impl Pipeline {
+    /// Builds the pipeline with the embedded gait2392 muscle model.
+    pub fn new(cfg: &Config) -> Result<Self, PipelineError> {
+        Pipeline::with_model(cfg, MuscleModel::embedded()?)
+    }
+
+    /// Builds the pipeline with a loaded muscle model; every buffer it will ever use is
+    /// allocated here.
+    pub fn with_model(cfg: &Config, model: MuscleModel) -> Result<Self, PipelineError> {
+        let s = &cfg.signals;
+        let plate_rate = RateEstimate::new(s.plate_rate_hz, 1000.0);
+        let coefficients =
+            BiquadCoefficients::butterworth_lowpass(s.grf_cutoff_hz, plate_rate.designed_hz());
+        let margin = cfg.plates.cop_margin_m.unwrap_or(0.02);
+        let mut bounds = [None; MAX_PLATES];
+        for (b, surface) in bounds.iter_mut().zip(cfg.plates.surfaces.iter()) {
+            *b = Some(PlateBounds::new(&surface.corners_m, margin));
+        }
+        let mut legs_enabled = [false; 2];
+        for leg in cfg.legs() {
+            legs_enabled[leg.index()] = true;
+        }
+        let min_stance_ns = (s.min_stance_ms * 1e6) as u64;
+        let leg_state = |leg| LegState {
+            detector: StanceDetector::new(
+                s.stance_threshold_n + s.stance_hysteresis_n,
+                s.stance_threshold_n,
+            ),
+            steps: StepAccumulator::new(leg, min_stance_ns),
+        };
+        let course = CourseLimits {
+            max_seq_gap: s.max_seq_gap,
+            max_time_jump_ns: (s.max_time_jump_ms * 1e6) as u64,
+        };
+        let pose = PoseLimits {
+            max_lab_extent_m: s.max_lab_extent_m,
+            max_joint_gap_m: s.max_joint_gap_m,
+        };
+        Ok(Pipeline {
+            statics: StaticOptimisation::new(cfg, model)?,
+            last_static_inputs: [None, None],
+            legs_enabled,
+            geometry: ContactGeometry::from_config(&cfg.subject.knee),
+            ml_ratio: MlRatioModel::preset(cfg.estimators.ml_ratio_preset),
+            constant_split_medial: cfg.estimators.constant_split_medial,
+            body_weight_n: cfg.body_weight_n(),
+            height_m: cfg.subject.height_m,
+            max_age_ns: (s.kinematics_max_age_ms * 1e6) as u64,
+            interpolate: s.interpolate_kinematics,
+            stance_threshold_n: s.stance_threshold_n,
+            limits: PlateLimits {
+                max_force_n: s.max_force_n,
+                loaded_threshold_n: s.stance_threshold_n,
+                cop_foot_max_m: cfg.plates.cop_foot_max_m(),
+            },
+            bounds,
+            grf_cutoff_hz: s.grf_cutoff_hz,
+            plate_rate,
+            plates: [PlateConditioner::new(coefficients); MAX_PLATES],
+            plate_course: StreamCourse::new(course),
+            kinematics: KinematicsHistory::new(
+                s.kinematics_cutoff_hz,
+                s.kinematics_rate_hz,
+                course,
+                pose,
+            ),
+            kinematics_restarted: false,
+            assigner: PlateAssigner::new(&cfg.plates.mapping),
+            legs: [leg_state(Leg::Right), leg_state(Leg::Left)],
+            last_output: KneeLoadFrame::default(),
+            counters: PipelineCounters::default(),
+            faults: FaultCounts::default(),
+        })
+    }
+
+    /// What static optimisation solved for each leg in the last plate frame (`None` for a
+    /// leg that was not solved), so benches can replay the same problems.
+    pub fn last_static_inputs(&self) -> [Option<LegLoadInput>; 2] {
+        self.last_static_inputs
+    }
+
+    /// The contact geometry in use.
+    pub fn contact_geometry(&self) -> &ContactGeometry {
+        &self.geometry
+    }
+
+    /// Counters since construction.
+    pub fn counters(&self) -> &PipelineCounters {
+        &self.counters
+    }
+
+    /// Frames counted by fault kind since construction.
+    pub fn fault_counts(&self) -> &FaultCounts {
+        &self.faults
+    }
+
+    /// Group delay of the GRF filter at low frequency, s (the timing cost of conditioning).
+    pub fn grf_filter_delay_s(&self) -> f64 {
+        let fs = self.plate_rate.designed_hz();
+        BiquadCoefficients::butterworth_lowpass(self.grf_cutoff_hz, fs).group_delay_s(0.0, fs)
+    }
+
+    /// Group delay of the kinematics filter, s.
+    pub fn kinematics_filter_delay_s(&self) -> f64 {
+        self.kinematics.filter_delay_s()
+    }
+
+    /// Estimated plate and kinematics rates, Hz.
+    pub fn rates_hz(&self) -> (f64, f64) {
+        (self.plate_rate.estimate_hz(), self.kinematics.rate_hz())
+    }
+
+    /// Takes one kinematics frame into the history.
+    pub fn push_kinematics(&mut self, frame: &KinematicsFrame) {
+        let r = self.kinematics.push(frame);
+        self.counters.kinematics_in += 1;
+        self.counters.kinematics_gaps += r.lost;
+        if r.quality & !(flags::SEQ_GAP | flags::STREAM_RESTART) != 0 {
+            self.counters.kinematics_rejected += 1;
+        }
+        if r.quality & flags::STREAM_OUTLIER != 0 {
+            self.counters.outliers += 1;
+        }
+        if r.restarted {
+            self.kinematics_restarted = true;
+            self.counters.discontinuities += 1;
+        }
+        FaultCounts::count(
+            &mut self.faults.kinematics,
+            &mut self.faults.revision,
+            r.quality,
+        );
+    }
+
+    /// Processes one plate frame into exactly one knee-load frame, with no time limit
+    /// (offline analysis, tests).
+    pub fn process_plates(&mut self, input: &ForcePlateFrame) -> PlateOutput {
+        self.process_plates_within(input, &mut NoClock)
+    }
+
+    /// Processes one plate frame under the shell's `clock`: the static-optimisation solvers
+    /// stop and fall back as soon as it says the frame's budget is spent, and each leg's
+    /// `solve_ns` is measured on it.
+    pub fn process_plates_within(
+        &mut self,
+        input: &ForcePlateFrame,
+        clock: &mut dyn FrameClock,
+    ) -> PlateOutput {
+        self.counters.frames_in += 1;
+        let check = self.plate_course.check(input.seq, input.t_ns);
+        self.counters.gaps += check.lost();
+        if !check.accepted() {
+            return self.republish_rejected(input, check.quality);
+        }
+        let mut output = PlateOutput {
+            frame: KneeLoadFrame {
+                seq: input.seq,
+                t_source_ns: input.t_ns,
+                ..KneeLoadFrame::default()
+            },
+            steps: [None, None],
+        };
+        let mut frame_quality =
+            check.quality | self.cross_boundaries(check.restarts(), &mut output.steps);
+        self.last_static_inputs = [None, None];
+        self.observe_plate_rate(input.t_ns);
+
+        let aligned = self.kinematics.sample_at(input.t_ns, self.interpolate);
+        let kinematics_quality = match &aligned {
+            None => flags::NO_KINEMATICS,
+            Some(a) if a.age_ns > self.max_age_ns => flags::STALE_KINEMATICS,
+            Some(_) => 0,
+        };
+        let leg_poses = Leg::BOTH.map(|leg| aligned.as_ref().and_then(|a| a.sample.leg_poses(leg)));
+        let feet_xy = leg_poses.map(|p| p.map(|p| [p.foot.origin_m.x, p.foot.origin_m.y]));
+
+        let conditioned = self.condition_plates(input, &feet_xy);
+        frame_quality |= conditioned.quality;
+        if frame_quality & INPUT_FAULTS != 0 {
+            self.counters.rejected += 1;
+        }
+        let loads = self.assign_loads(&conditioned, feet_xy);
+        output.frame.t_kinematics_ns = aligned.as_ref().map_or(0, |a| a.sample.t_ns);
+
+        let mut any_stale = false;
+        let mut all_quality = frame_quality;
+        for leg in Leg::BOTH {
+            let i = leg.index();
+            if !self.legs_enabled[i] {
+                continue;
+            }
+            let mut quality = frame_quality | kinematics_quality;
+            if let Some(a) = &aligned {
+                if leg_poses[i].is_none() {
+                    quality |= flags::SEGMENT_INVALID;
+                }
+                if a.sample.leg_implausible(leg) {
+                    quality |= flags::POSE_IMPLAUSIBLE;
+                }
+            }
+            if !loads.has_plate[i] {
+                quality |= flags::NO_PLATE;
+            }
+            any_stale |= quality & flags::EXCLUDE_FROM_PEAKS != 0;
+            let mut out = self.leg_load(leg, leg_poses[i].as_ref(), &loads, &mut quality, clock);
+            let step = self.track_stance(leg, input.t_ns, &out, &mut quality, loads.unowned);
+            output.steps[i] = output.steps[i].or(step);
+            out.stance = u32::from(self.legs[i].detector.in_stance());
+            out.quality = quality;
+            all_quality |= quality;
+            output.frame.legs[i] = out;
+        }
+        // A stance ended here by silent kinematics is a discontinuity of the whole frame.
+        let silenced = all_quality & flags::STREAM_RESTART & !frame_quality;
+        if silenced != 0 {
+            self.counters.discontinuities += 1;
+        }
+        output.frame.quality = frame_quality | silenced;
+        if any_stale {
+            self.counters.stale += 1;
+        }
+        FaultCounts::count(
+            &mut self.faults.plate,
+            &mut self.faults.revision,
+            all_quality,
+        );
+        self.last_output = output.frame;
+        output
+    }
+}

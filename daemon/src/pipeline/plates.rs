@@ -1,0 +1,204 @@
+//! The plate half of a frame: each reading validated (`validate::check_plate`), conditioned
+//! (DESIGN §5.2: stance threshold, COP hold, Butterworth low-pass) and given to a leg
+//! (`assign`), summed into one external wrench per leg.
+//!
+//! Assumes the frame is on its stream's course; a restart of the plate stream reaches the
+//! conditioners through [`PlateConditioner::restart`].
+
+use nalgebra::Vector3;
+
+use genu_schemas::{ForcePlateFrame, MAX_PLATES, PlateReading, flags};
+
+use crate::filter::{BiquadCoefficients, FilterBank};
+use crate::mechanics::Wrench;
+use crate::validate;
+
+use super::Pipeline;
+
+/// Conditioning state of one plate.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct PlateConditioner {
+    pub(super) filter: FilterBank<7>,
+    held_cop_m: [f64; 3],
+    raw_loaded: bool,
+    /// The next reading starts the filter afresh (after a restart of the stream).
+    restart_pending: bool,
+}
+
+const CH_COP: usize = 3;
+const CH_FREE_MOMENT: usize = 6;
+
+/// A plate's conditioned reading.
+#[derive(Debug, Clone, Copy, Default)]
+pub(super) struct ConditionedPlate {
+    force_n: Vector3<f64>,
+    cop_m: Vector3<f64>,
+    free_moment_nm: f64,
+    loaded: bool,
+}
+
+/// Every plate of one frame, conditioned.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct ConditionedPlates {
+    plates: [ConditionedPlate; MAX_PLATES],
+    count: usize,
+    /// Quality bits the readings raised.
+    pub(super) quality: u32,
+}
+
+/// The frame's load on each leg.
+#[derive(Debug, Clone, Copy, Default)]
+pub(super) struct LegLoads {
+    /// External wrench per leg, `[right, left]`.
+    pub(super) wrench: [Wrench; 2],
+    /// True where at least one loaded plate was given to the leg.
+    pub(super) has_plate: [bool; 2],
+    /// A loaded plate could not be given to any foot (`auto` with no kinematics yet).
+    pub(super) unowned: bool,
+}
+
+impl PlateConditioner {
+    pub(super) fn new(c: BiquadCoefficients) -> Self {
+        PlateConditioner {
+            filter: FilterBank::new(c),
+            held_cop_m: [0.0; 3],
+            raw_loaded: false,
+            restart_pending: false,
+        }
+    }
+
+    /// Forgets the old course: the next reading is conditioned as if it were the first.
+    pub(super) fn restart(&mut self) {
+        self.raw_loaded = false;
+        self.restart_pending = true;
+    }
+
+    /// DESIGN §5.2: below the stance threshold zero the force and hold the COP, before and
+    /// after the low-pass, so the COP cannot blow up at heel strike and toe-off.
+    fn condition(
+        &mut self,
+        r: &PlateReading,
+        hold_cop: bool,
+        threshold_n: f64,
+    ) -> ConditionedPlate {
+        let loaded = r.force_n[2] > threshold_n;
+        let mut v = [0.0; 7];
+        if loaded {
+            v[..3].copy_from_slice(&r.force_n);
+            v[CH_FREE_MOMENT] = r.free_moment_nm;
+            if !hold_cop {
+                if !self.raw_loaded {
+                    // A new contact starts where it lands, not where the last one left.
+                    for k in 0..3 {
+                        self.filter.reset_channel(CH_COP + k, r.cop_m[k]);
+                    }
+                }
+                self.held_cop_m = r.cop_m;
+            }
+        }
+        self.raw_loaded = loaded;
+        v[CH_COP..CH_COP + 3].copy_from_slice(&self.held_cop_m);
+        if self.restart_pending {
+            // The old course's load must not ring into the new one.
+            for (k, value) in v.iter().enumerate() {
+                self.filter.reset_channel(k, *value);
+            }
+            self.restart_pending = false;
+        }
+        self.filter.step(&mut v);
+        if v[2] > threshold_n {
+            ConditionedPlate {
+                force_n: Vector3::new(v[0], v[1], v[2]),
+                cop_m: Vector3::new(v[CH_COP], v[CH_COP + 1], v[CH_COP + 2]),
+                free_moment_nm: v[CH_FREE_MOMENT],
+                loaded: true,
+            }
+        } else {
+            ConditionedPlate {
+                cop_m: Vector3::from(self.held_cop_m),
+                ..ConditionedPlate::default()
+            }
+        }
+    }
+}
+
+impl Pipeline {
+    /// Follows the plate rate, redesigning the GRF filters when it drifts.
+    pub(super) fn observe_plate_rate(&mut self, t_ns: u64) {
+        if let Some(hz) = self.plate_rate.observe(t_ns) {
+            let c = BiquadCoefficients::butterworth_lowpass(self.grf_cutoff_hz, hz);
+            for p in self.plates.iter_mut() {
+                p.filter.set_coefficients(c);
+            }
+        }
+    }
+
+    /// Validates and conditions every plate reading of the frame. `feet_xy` stand in for
+    /// the plate outlines in the COP check where none are configured.
+    pub(super) fn condition_plates(
+        &mut self,
+        input: &ForcePlateFrame,
+        feet_xy: &[Option<[f64; 2]>; 2],
+    ) -> ConditionedPlates {
+        let mut quality = 0;
+        let declared = input.plate_count as usize;
+        if declared > MAX_PLATES {
+            quality |= flags::PLATE_FLAGGED;
+        }
+        let count = declared.min(MAX_PLATES);
+        let mut plates = [ConditionedPlate::default(); MAX_PLATES];
+        for (i, c) in plates.iter_mut().enumerate().take(count) {
+            let checked = validate::check_plate(
+                &input.plates[i],
+                &self.limits,
+                self.bounds[i].as_ref(),
+                feet_xy,
+            );
+            quality |= checked.quality;
+            *c = self.plates[i].condition(
+                &checked.reading,
+                checked.hold_cop,
+                self.stance_threshold_n,
+            );
+        }
+        ConditionedPlates {
+            plates,
+            count,
+            quality,
+        }
+    }
+
+    /// Gives each loaded plate to a leg and sums each leg's wrench.
+    pub(super) fn assign_loads(
+        &mut self,
+        conditioned: &ConditionedPlates,
+        feet_xy: [Option<[f64; 2]>; 2],
+    ) -> LegLoads {
+        let mut loads = LegLoads::default();
+        for (i, c) in conditioned
+            .plates
+            .iter()
+            .enumerate()
+            .take(conditioned.count)
+        {
+            let cop_xy = [c.cop_m.x, c.cop_m.y];
+            match self.assigner.assign(i, c.loaded, cop_xy, feet_xy) {
+                Some(leg) if c.loaded => {
+                    loads.wrench[leg.index()].add_plate(c.force_n, c.cop_m, c.free_moment_nm);
+                    loads.has_plate[leg.index()] = true;
+                }
+                None if c.loaded && self.assigner.is_auto() => loads.unowned = true,
+                _ => {}
+            }
+        }
+        if loads.unowned {
+            // Some foot is loaded but we cannot tell which: neither leg may be taken to be in
+            // swing, or the next loading would count as a heel strike it was not.
+            for leg in self.legs.iter_mut() {
+                leg.detector.forget();
+                leg.steps.abandon();
+            }
+        }
+        loads
+    }
+}

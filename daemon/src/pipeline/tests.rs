@@ -1,0 +1,469 @@
+//! The pipeline's unit tests: whole frames in, whole frames out.
+
+#![allow(clippy::unwrap_used)]
+use super::*;
+use genu_schemas::{SEGMENT_COUNT, Segment, SegmentPose};
+
+/// Upright subject facing lab +X; right knee at y = −0.1, left at +0.1.
+fn standing_kinematics(seq: u64, t_ns: u64) -> KinematicsFrame {
+    // Segment axes: x = lab X, y = lab Z, z = −lab Y (subject's right).
+    let rotation = [1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, -1.0, 0.0];
+    let mut f = KinematicsFrame {
+        seq,
+        t_ns,
+        valid_mask: (1 << SEGMENT_COUNT) - 1,
+        ..Default::default()
+    };
+    let origins = [
+        [0.0, 0.0, 0.9],
+        [0.0, -0.1, 0.9],
+        [0.0, -0.1, 0.5],
+        [0.0, -0.1, 0.08],
+        [0.0, 0.1, 0.9],
+        [0.0, 0.1, 0.5],
+        [0.0, 0.1, 0.08],
+    ];
+    for (s, o) in f.segments.iter_mut().zip(origins) {
+        *s = SegmentPose {
+            origin_m: o,
+            rotation,
+        };
+    }
+    f
+}
+
+fn plates(seq: u64, t_ns: u64, right_fz: f64, left_fz: f64) -> ForcePlateFrame {
+    let mut f = ForcePlateFrame {
+        seq,
+        t_ns,
+        plate_count: 2,
+        ..Default::default()
+    };
+    // COP 2 cm medial of each knee.
+    f.plates[0].force_n = [0.0, 0.0, right_fz];
+    f.plates[0].cop_m = [0.0, -0.08, 0.0];
+    f.plates[1].force_n = [0.0, 0.0, left_fz];
+    f.plates[1].cop_m = [0.0, 0.08, 0.0];
+    f
+}
+
+fn fixed_config() -> Config {
+    Config::from_toml("[plates]\nmapping = [\"right\", \"left\"]\n", "<t>").unwrap()
+}
+
+#[test]
+fn standing_subject_gives_symmetric_medial_loads() {
+    let mut p = Pipeline::new(&fixed_config()).unwrap();
+    let mut last = None;
+    for i in 0..400u64 {
+        let t = i * 1_000_000;
+        if i % 10 == 0 {
+            p.push_kinematics(&standing_kinematics(i / 10, t));
+        }
+        last = Some(p.process_plates(&plates(i, t, 400.0, 400.0)));
+    }
+    let out = last.unwrap().frame;
+    for leg in out.legs {
+        // KAM = 400 N × 0.02 m = 8 N·m: without muscles F_M = 200 + 8/0.04 = 400, F_L = 0.
+        assert!((leg.kam_nm - 8.0).abs() < 1e-6, "{leg:?}");
+        assert!((leg.alternatives.external_medial_n - 400.0).abs() < 1e-6);
+        assert!(leg.alternatives.external_lateral_n.abs() < 1e-6);
+        assert!(leg.kfm_nm.abs() < 1e-9);
+        // With muscles: solved warm, the muscles add compression, the split adds up, and
+        // the envelope brackets the optimum.
+        assert_eq!(leg.solver.status, flags::SOLVER_WARM, "{leg:?}");
+        assert!(leg.total_n > 400.0, "{}", leg.total_n);
+        assert!((leg.medial_n + leg.lateral_n - leg.total_n).abs() < 1e-6);
+        assert!(leg.medial_n >= -1e-6 && leg.lateral_n >= -1e-6);
+        assert!(
+            leg.envelope_min_n <= leg.medial_n + 1e-9 && leg.medial_n <= leg.envelope_max_n + 1e-9
+        );
+        assert_eq!(leg.quality & flags::NO_MUSCLES, 0);
+        assert_eq!(leg.stance, 1);
+    }
+    assert_eq!(p.counters().frames_in, 400);
+    assert_eq!(p.counters().rejected, 0);
+}
+
+#[test]
+fn kinematics_scaling_uses_each_frames_segment_lengths() {
+    let run = |scaling: &str| {
+        let text = format!(
+            "[subject]\nmuscle_scaling = \"{scaling}\"\n[plates]\nmapping = [\"right\", \"left\"]\n"
+        );
+        let mut p = Pipeline::new(&Config::from_toml(&text, "<t>").unwrap()).unwrap();
+        let mut last = None;
+        for i in 0..200u64 {
+            let t = i * 1_000_000;
+            if i % 10 == 0 {
+                p.push_kinematics(&standing_kinematics(i / 10, t));
+            }
+            last = Some(p.process_plates(&plates(i, t, 400.0, 400.0)).frame);
+        }
+        last.unwrap().legs[0]
+    };
+    let (off, scaled) = (run("off"), run("kinematics"));
+    assert_eq!(scaled.solver.status, flags::SOLVER_WARM);
+    // This subject's thigh (0.40 m) and shank (0.42 m) differ from gait2392's.
+    assert!(
+        (off.total_n - scaled.total_n).abs() > 1e-6,
+        "{} {}",
+        off.total_n,
+        scaled.total_n
+    );
+}
+
+/// A 1 kHz plate stream and a 100 Hz pose stream of a subject walking in place: each foot
+/// loaded 600 ms of every 1000 ms, the left half a cycle after the right.
+struct Walk {
+    pipeline: Pipeline,
+    plate_seq: u64,
+    pose_seq: u64,
+    /// Time of the next plate frame, ns.
+    t_ns: u64,
+    /// Stride phase origin, ns.
+    t0_ns: u64,
+    poses: bool,
+    frames: Vec<KneeLoadFrame>,
+    steps: Vec<StepEvent>,
+}
+
+const MS: u64 = 1_000_000;
+
+impl Walk {
+    fn new() -> Walk {
+        Walk {
+            pipeline: Pipeline::new(&fixed_config()).unwrap(),
+            plate_seq: 0,
+            pose_seq: 0,
+            t_ns: 10_000 * MS,
+            t0_ns: 10_000 * MS,
+            poses: true,
+            frames: Vec::new(),
+            steps: Vec::new(),
+        }
+    }
+
+    fn load_at(&self, t_ns: u64) -> (f64, f64) {
+        let phase = |offset: u64| {
+            let ms = (t_ns + offset - self.t0_ns) / MS % 1000;
+            if ms < 600 {
+                300.0 + 500.0 * (std::f64::consts::PI * ms as f64 / 600.0).sin()
+            } else {
+                0.0
+            }
+        };
+        (phase(0), phase(500 * MS))
+    }
+
+    /// The next plate frame, with its pose first when one is due.
+    fn next_plates(&mut self) -> ForcePlateFrame {
+        if self.poses && self.plate_seq.is_multiple_of(10) {
+            self.pipeline
+                .push_kinematics(&standing_kinematics(self.pose_seq, self.t_ns));
+            self.pose_seq += 1;
+        }
+        let (right, left) = self.load_at(self.t_ns);
+        let f = plates(self.plate_seq, self.t_ns, right, left);
+        self.plate_seq += 1;
+        self.t_ns += MS;
+        f
+    }
+
+    fn send(&mut self, f: &ForcePlateFrame) -> KneeLoadFrame {
+        let out = self.pipeline.process_plates(f);
+        assert_eq!(out.frame.seq, f.seq);
+        for leg in &out.frame.legs {
+            for v in [
+                leg.medial_n,
+                leg.lateral_n,
+                leg.total_n,
+                leg.kam_nm,
+                leg.kfm_nm,
+            ] {
+                assert!(v.is_finite(), "{:?}", out.frame);
+            }
+        }
+        self.frames.push(out.frame);
+        self.steps.extend(out.steps.iter().flatten());
+        out.frame
+    }
+
+    fn walk_ms(&mut self, ms: u64) {
+        for _ in 0..ms {
+            let f = self.next_plates();
+            self.send(&f);
+        }
+    }
+
+    /// Steps with every bit in `bits`.
+    fn steps_with(&self, bits: u32) -> usize {
+        self.steps
+            .iter()
+            .filter(|s| s.quality & bits == bits)
+            .count()
+    }
+}
+
+#[test]
+fn bad_input_is_flagged_counted_and_never_fatal() {
+    let mut w = Walk::new();
+    w.walk_ms(100);
+    assert!(w.frames.iter().skip(1).all(|f| f.quality == 0));
+
+    let mut nan = w.next_plates();
+    nan.plates[0].force_n[0] = f64::NAN;
+    nan.plates[1].cop_m[0] = f64::INFINITY;
+    assert_ne!(w.send(&nan).quality & flags::NON_FINITE, 0);
+
+    let last = nan;
+    let mut back = w.next_plates();
+    back.t_ns = last.t_ns - MS / 2;
+    // The last state is republished, with its own bits and the rejection's.
+    let back = w.send(&back);
+    assert_eq!(
+        back.quality & (flags::STREAM_OUTLIER | flags::NON_MONOTONIC_TIME | flags::DUPLICATE_SEQ),
+        flags::STREAM_OUTLIER | flags::NON_MONOTONIC_TIME
+    );
+    let dup = w.send(&last);
+    assert_eq!(
+        dup.quality & (flags::STREAM_OUTLIER | flags::DUPLICATE_SEQ),
+        flags::STREAM_OUTLIER | flags::DUPLICATE_SEQ
+    );
+
+    for _ in 0..5 {
+        w.next_plates();
+    }
+    let gap = w.next_plates();
+    assert_eq!(w.send(&gap).quality, flags::SEQ_GAP);
+
+    let mut count = w.next_plates();
+    count.plate_count = 99;
+    assert_ne!(w.send(&count).quality & flags::PLATE_FLAGGED, 0);
+    w.walk_ms(10);
+    assert_eq!(w.frames.last().unwrap().quality, 0);
+
+    let c = w.pipeline.counters();
+    assert_eq!(c.frames_in, 100 + 5 + 10);
+    // The back frame's seq was skipped over by the stream (it was rejected), and 5 more.
+    assert_eq!(c.gaps, 1 + 5);
+    assert_eq!(c.rejected, 4, "{c:?}");
+    assert_eq!(c.outliers, 2);
+    assert_eq!(c.discontinuities, 0);
+    let faults = w.pipeline.fault_counts();
+    assert_eq!(faults.plate[flags::NON_FINITE.trailing_zeros() as usize], 1);
+    assert_eq!(
+        faults.plate[flags::STREAM_OUTLIER.trailing_zeros() as usize],
+        2
+    );
+}
+
+#[test]
+fn lone_wild_frames_never_poison_the_stream() {
+    let mut w = Walk::new();
+    w.walk_ms(3_000);
+    let steps_before = w.steps.len();
+    assert!(steps_before >= 4, "{steps_before}");
+    let gaps_before = w.pipeline.counters().gaps;
+
+    // One plate frame stamped u64::MAX, one with seq u64::MAX, one stray seq 0, and one
+    // pose stamped u64::MAX.
+    for corrupt in [
+        |f: &mut ForcePlateFrame| f.t_ns = u64::MAX,
+        |f: &mut ForcePlateFrame| f.seq = u64::MAX,
+        |f: &mut ForcePlateFrame| f.seq = 0,
+    ] {
+        let mut f = w.next_plates();
+        corrupt(&mut f);
+        assert_ne!(w.send(&f).quality & flags::STREAM_OUTLIER, 0);
+        w.walk_ms(500);
+    }
+    w.pipeline
+        .push_kinematics(&standing_kinematics(w.pose_seq, u64::MAX));
+    w.walk_ms(3_000);
+
+    let after = &w.frames[w.frames.len() - 2_900..];
+    assert!(
+        after.iter().all(|f| f.quality == 0),
+        "later frames are clean"
+    );
+    assert_eq!(w.steps_with(flags::STEP_INTERRUPTED), 0);
+    assert!(w.steps.len() >= steps_before + 8, "{}", w.steps.len());
+    let c = w.pipeline.counters();
+    // Each skipped-over seq is one frame without its own output: 3, not 1.8e19.
+    assert_eq!(c.gaps - gaps_before, 3);
+    assert_eq!(c.outliers, 4);
+    assert_eq!(c.discontinuities, 0);
+}
+
+#[test]
+fn a_restarted_publisher_ends_the_open_stance_as_interrupted() {
+    let mut w = Walk::new();
+    w.walk_ms(2_300);
+    // The right foot is 300 ms into a stance. A new publisher: seq from 0, a time base
+    // behind the old one's last frame.
+    w.plate_seq = 0;
+    w.pose_seq = 0;
+    w.t_ns -= 1_000 * MS;
+    w.t0_ns -= 1_000 * MS;
+    let first = w.next_plates();
+    assert_ne!(w.send(&first).quality & flags::STREAM_OUTLIER, 0);
+    let second = w.next_plates();
+    assert_ne!(w.send(&second).quality & flags::STREAM_RESTART, 0);
+    w.walk_ms(3_000);
+
+    let interrupted: Vec<_> = w
+        .steps
+        .iter()
+        .filter(|s| s.quality & flags::STEP_INTERRUPTED != 0)
+        .collect();
+    assert_eq!(
+        interrupted.len(),
+        1,
+        "the right foot was loaded: {interrupted:?}"
+    );
+    assert_eq!(interrupted[0].leg, Leg::Right as u32);
+    // It ends at its own last frame, on the old clock.
+    assert_eq!(interrupted[0].t_toe_off_ns, 10_000 * MS + 2_299 * MS);
+    for s in &w.steps {
+        let duration_ms = (s.t_toe_off_ns - s.t_heel_strike_ns) / MS;
+        // 600 ms of load plus the GRF filter's lag at the thresholds.
+        assert!(duration_ms <= 650, "a step spans the restart: {s:?}");
+    }
+    assert!(w.steps_with(0) >= 8);
+    // Both streams restarted (the poses too started from seq 0 on the new clock).
+    assert_eq!(w.pipeline.counters().discontinuities, 2);
+    assert_eq!(w.pipeline.counters().steps_interrupted, 1);
+}
+
+#[test]
+fn a_seq_jump_of_1000_is_a_discontinuity() {
+    let mut w = Walk::new();
+    w.walk_ms(2_300);
+    w.plate_seq += 1_000;
+    w.walk_ms(2_000);
+    assert_eq!(w.pipeline.counters().discontinuities, 1);
+    assert_eq!(w.steps_with(flags::STEP_INTERRUPTED), 1);
+    // Not 1000 lost frames: seq and time disagree, so it is a new seq base.
+    assert_eq!(w.pipeline.counters().gaps, 0);
+}
+
+#[test]
+fn kinematics_silent_in_a_stance_end_it() {
+    let mut w = Walk::new();
+    w.walk_ms(2_100);
+    w.poses = false;
+    w.walk_ms(200);
+    let silenced: Vec<_> = w
+        .frames
+        .iter()
+        .filter(|f| f.quality & flags::STREAM_RESTART != 0)
+        .collect();
+    assert_eq!(
+        silenced.len(),
+        1,
+        "one discontinuity when the poses fall silent: {silenced:#?}"
+    );
+    assert!(w.frames[w.frames.len() - 100..].iter().all(|f| {
+        f.legs
+            .iter()
+            .all(|l| l.quality & flags::STALE_KINEMATICS != 0)
+    }));
+    assert_eq!(w.steps_with(flags::STEP_INTERRUPTED), 1, "{:#?}", w.steps);
+    // The poses come back after a 200 ms pause: a restart of that stream, then clean steps.
+    w.poses = true;
+    w.walk_ms(3_000);
+    assert_eq!(w.pipeline.counters().discontinuities, 2);
+    assert!(w.steps_with(0) >= 4);
+    assert!(
+        w.steps
+            .iter()
+            .all(|s| s.quality & flags::STEP_HAD_STALE == 0)
+    );
+}
+
+#[test]
+fn missing_and_stale_kinematics_are_flagged() {
+    let mut p = Pipeline::new(&fixed_config()).unwrap();
+    let none = p.process_plates(&plates(0, MS, 400.0, 400.0)).frame;
+    assert!(
+        none.legs
+            .iter()
+            .all(|l| l.quality & flags::NO_KINEMATICS != 0)
+    );
+    p.push_kinematics(&standing_kinematics(0, 1_500_000));
+    let fresh = p.process_plates(&plates(1, 2 * MS, 400.0, 400.0)).frame;
+    assert!(
+        fresh
+            .legs
+            .iter()
+            .all(|l| l.quality & flags::EXCLUDE_FROM_PEAKS == 0)
+    );
+    let mut last = fresh;
+    for i in 2..100 {
+        last = p
+            .process_plates(&plates(i, (i + 1) * MS, 400.0, 400.0))
+            .frame;
+    }
+    assert!(
+        last.legs
+            .iter()
+            .all(|l| l.quality & flags::STALE_KINEMATICS != 0)
+    );
+    assert_eq!(last.t_kinematics_ns, 1_500_000);
+    assert_eq!(p.counters().stale, 1 + 98 - 49);
+}
+
+#[test]
+fn an_implausible_pose_gives_no_contact_force() {
+    let mut w = Walk::new();
+    w.walk_ms(300);
+    let mut far = standing_kinematics(w.pose_seq, w.t_ns);
+    far.segments[Segment::ShankRight.index()].origin_m[0] = 1e9;
+    w.pose_seq += 1;
+    w.pipeline.push_kinematics(&far);
+    let out = w.send(&plates(w.plate_seq, w.t_ns, 700.0, 0.0));
+    let right = out.legs[Leg::Right.index()];
+    assert_eq!(
+        right.quality & (flags::POSE_IMPLAUSIBLE | flags::SEGMENT_INVALID),
+        flags::POSE_IMPLAUSIBLE | flags::SEGMENT_INVALID
+    );
+    assert_eq!(right.medial_n, 0.0);
+    assert_eq!(right.lateral_n, 0.0);
+    assert_eq!(
+        out.legs[Leg::Left.index()].quality & flags::POSE_IMPLAUSIBLE,
+        0
+    );
+}
+
+#[test]
+fn without_plate_outlines_a_cop_far_from_both_feet_is_flagged() {
+    let mut w = Walk::new();
+    w.walk_ms(300);
+    let mut f = w.next_plates();
+    f.plates[0].force_n[2] = 700.0;
+    f.plates[0].cop_m = [10.0, 0.0, 0.0];
+    assert_ne!(w.send(&f).quality & flags::COP_OUTSIDE, 0);
+    w.walk_ms(5);
+    assert_eq!(w.frames.last().unwrap().quality, 0);
+}
+
+#[test]
+fn identical_input_gives_identical_output() {
+    let run = || {
+        let mut p = Pipeline::new(&Config::default()).unwrap();
+        let mut outs = Vec::new();
+        for i in 0..300u64 {
+            let t = i * 1_000_000;
+            if i % 10 == 3 {
+                p.push_kinematics(&standing_kinematics(i / 10, t));
+            }
+            let fz = 400.0 + 300.0 * ((i as f64) * 0.02).sin();
+            outs.push(p.process_plates(&plates(i, t, fz, 800.0 - fz)).frame);
+        }
+        outs
+    };
+    let a = run();
+    let b = run();
+    assert_eq!(format!("{a:?}"), format!("{b:?}"));
+}
