@@ -13,8 +13,42 @@ use genu_daemon::pipeline::Pipeline;
 #[global_allocator]
 static A: CountingAllocator = CountingAllocator;
 
+/// Every `n`-th plate frame of the counted stretch is corrupted in one of the ways the
+/// boundary and plausibility checks handle, and halfway the plate stream restarts with a new
+/// seq base: none of those paths may allocate either.
+fn corrupt(samples: &mut [TrialSample]) {
+    let half = samples.len() / 2;
+    for (i, s) in samples.iter_mut().enumerate() {
+        match s {
+            TrialSample::Plates(f) => {
+                if i >= half {
+                    f.seq -= 3_000;
+                }
+                match i % 701 {
+                    0 => f.t_ns = u64::MAX,
+                    1 => f.seq = u64::MAX,
+                    2 => f.plates[0].force_n[2] = f64::NAN,
+                    3 => f.plates[0].cop_m = [10.0, 10.0, 0.0],
+                    _ => {}
+                }
+            }
+            TrialSample::Kinematics(f) if i % 301 == 0 => f.segments[2].origin_m[0] = 1e9,
+            TrialSample::Kinematics(_) => {}
+        }
+    }
+}
+
 #[test]
 fn warm_frames_allocate_nothing() {
+    count_allocations(false);
+}
+
+#[test]
+fn bad_input_and_restarts_allocate_nothing() {
+    count_allocations(true);
+}
+
+fn count_allocations(corrupted: bool) {
     let samples: Vec<TrialSample> = SyntheticGait::new(SyntheticConfig {
         steps: Some(12),
         ..SyntheticConfig::default()
@@ -22,6 +56,10 @@ fn warm_frames_allocate_nothing() {
     .collect();
     let mut pipeline = Pipeline::new(&Config::default()).unwrap();
     let (warm, hot) = samples.split_at(samples.len() / 4);
+    let mut hot = hot.to_vec();
+    if corrupted {
+        corrupt(&mut hot);
+    }
     let mut run = |frames: &[TrialSample]| {
         let mut steps = 0;
         for s in frames {
@@ -39,7 +77,7 @@ fn warm_frames_allocate_nothing() {
     run(warm);
     let before = alloc_count::genu_allocations();
     alloc_count::count_this_thread();
-    let steps = run(hot);
+    let steps = run(&hot);
     alloc_count::stop_counting_this_thread();
     let allocations = alloc_count::genu_allocations() - before;
     assert!(hot.len() > 4000, "{}", hot.len());
@@ -47,6 +85,10 @@ fn warm_frames_allocate_nothing() {
         steps >= 6,
         "the counted stretch must include step events: {steps}"
     );
+    if corrupted {
+        let c = pipeline.counters();
+        assert!(c.outliers > 0 && c.discontinuities > 0, "{c:?}");
+    }
     assert_eq!(
         allocations,
         0,
