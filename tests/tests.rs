@@ -218,9 +218,69 @@ fn killed_publisher_is_picked_up_again_after_restart() {
     let tail = &seqs[restarts[0]..];
     assert_eq!(tail, (0..second_sent).collect::<Vec<_>>().as_slice());
     let q = csv.u64s("quality");
-    assert_ne!(q[2 * restarts[0]] as u32 & flags::DUPLICATE_SEQ, 0);
-    assert!(Csv::read(&steps).rows.len() >= 6, "steps after the restart");
+    // The new publisher's first frame is off the old course (rejected), its second restarts it.
+    let first_new = q[2 * restarts[0]] as u32;
+    assert_ne!(first_new & flags::STREAM_OUTLIER, 0);
+    assert_ne!(first_new & flags::DUPLICATE_SEQ, 0);
+    assert_ne!(q[2 * restarts[0] + 2] as u32 & flags::STREAM_RESTART, 0);
+    let steps = Csv::read(&steps);
+    assert!(steps.rows.len() >= 6, "steps after the restart");
+    assert_no_step_spans_a_discontinuity(&steps);
     assert_eq!(after["gaps"].as_u64(), Some(0));
+    assert_eq!(after["discontinuities"].as_u64(), Some(2), "{after}");
+}
+
+/// Every step is one stance of the synthetic gait (≤ 0.8 s) unless it is flagged
+/// `step_interrupted`, which ends a stance early and never joins two.
+fn assert_no_step_spans_a_discontinuity(steps: &Csv) {
+    let on = steps.f64s("t_heel_strike_s");
+    let off = steps.f64s("t_toe_off_s");
+    let quality = steps.u64s("quality");
+    for ((on, off), q) in on.iter().zip(&off).zip(&quality) {
+        let interrupted = *q as u32 & flags::STEP_INTERRUPTED != 0;
+        assert!(
+            (0.0..0.8).contains(&(off - on)),
+            "a {:.2}-s step (quality {q}, interrupted {interrupted})",
+            off - on
+        );
+    }
+}
+
+#[test]
+fn back_to_back_replays_never_join_two_stances() {
+    // The second replay's clock starts behind the first one's last frame (speed 4 compresses
+    // the send times, not the stamps): a restart of both streams while a stance is open.
+    let d = Domain::new("backtoback");
+    let tmp = TempDir::new("backtoback");
+    let _genud = start_genud(&d, &[]);
+    let frames = tmp.path("frames.csv");
+    let steps = tmp.path("steps.csv");
+    let recorder = start_recorder(&d, &frames, &steps, "3");
+    let replay = ["replay", "--synthetic", "--steps", "12", "--speed", "4"];
+    for _ in 0..2 {
+        let out = d.genu_output(&replay, LONG);
+        assert!(out.status.success());
+    }
+    assert!(recorder.wait_output(LONG).status.success());
+    let steps = Csv::read(&steps);
+    assert_no_step_spans_a_discontinuity(&steps);
+    let quality = steps.u64s("quality");
+    let interrupted = quality
+        .iter()
+        .filter(|q| **q as u32 & flags::STEP_INTERRUPTED != 0)
+        .count();
+    assert!(
+        interrupted >= 1,
+        "the open stance is published as interrupted"
+    );
+    assert!(steps.rows.len() >= 24, "{} steps", steps.rows.len());
+    let status = d.status();
+    assert_eq!(status["discontinuities"].as_u64(), Some(2), "{status}");
+    assert_eq!(
+        status["steps_interrupted"].as_u64(),
+        Some(interrupted as u64),
+        "{status}"
+    );
 }
 
 #[test]
