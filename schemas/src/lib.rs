@@ -338,6 +338,8 @@ pub struct DaemonStatus {
     pub fallbacks: u64,
     /// Kinematics frames with a fault (off course, invalid or implausible segment).
     pub kinematics_rejected: u64,
+    /// Kinematics frames missing according to seq gaps (lost input).
+    pub kinematics_gaps: u64,
     /// Frames of either stream rejected as far off their stream's course (`stream_outlier`).
     pub outliers: u64,
     /// Discontinuities: restarts of either stream, and kinematics falling silent in a stance.
@@ -389,7 +391,7 @@ const _: () = {
     assert!(size_of::<LegLoad>() == 72 + 32 + 80 + 8 + 8 + 16);
     assert!(size_of::<KneeLoadFrame>() == 40 + 2 * size_of::<LegLoad>());
     assert!(size_of::<StepEvent>() == 96);
-    assert!(size_of::<DaemonStatus>() == 8 * 24 + 8 + 8 + 16);
+    assert!(size_of::<DaemonStatus>() == 8 * 25 + 8 + 8 + 16);
     assert!(align_of::<ForcePlateFrame>() == 8);
     assert!(align_of::<KinematicsFrame>() == 8);
     assert!(align_of::<KneeLoadFrame>() == 8);

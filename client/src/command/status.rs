@@ -66,6 +66,7 @@ pub fn to_json(s: &DaemonStatus, prefix: &str) -> serde_json::Value {
         "stale": s.stale,
         "fallbacks": s.fallbacks,
         "kinematics_rejected": s.kinematics_rejected,
+        "kinematics_gaps": s.kinematics_gaps,
         "outliers": s.outliers,
         "discontinuities": s.discontinuities,
         "steps_interrupted": s.steps_interrupted,
@@ -96,7 +97,7 @@ fn to_text(s: &DaemonStatus, prefix: &str) -> String {
         "genud on prefix {prefix}: up {:.1} s, wait {}, config {:016x}\n\
          frames in {} / out {}, kinematics {}, steps {}\n\
          gaps {}, rejected {}, stale {}, deadline misses {}, fallbacks {}, publish errors {}\n\
-         kinematics rejected {}, outliers {}, discontinuities {}, interrupted steps {}\n\
+         kinematics rejected {}, kinematics gaps {}, outliers {}, discontinuities {}, interrupted steps {}\n\
          receive→publish latency (last second): p50 {:.1} µs, p99 {:.1} µs, p99.9 {:.1} µs, max {:.1} µs\n\
          allocations after warm-up: genu hot loop {}, inside iceoryx2 sends {}; knee_load subscribers {}\n",
         s.uptime_ns as f64 * 1e-9,
@@ -113,6 +114,7 @@ fn to_text(s: &DaemonStatus, prefix: &str) -> String {
         s.fallbacks,
         s.publish_errors,
         s.kinematics_rejected,
+        s.kinematics_gaps,
         s.outliers,
         s.discontinuities,
         s.steps_interrupted,

@@ -310,7 +310,7 @@ impl Pipeline {
     pub fn push_kinematics(&mut self, frame: &KinematicsFrame) {
         let r = self.kinematics.push(frame);
         self.counters.kinematics_in += 1;
-        self.counters.kinematics_gaps += r.lost;
+        self.counters.kinematics_gaps = self.counters.kinematics_gaps.saturating_add(r.lost);
         if r.quality & !(flags::SEQ_GAP | flags::STREAM_RESTART) != 0 {
             self.counters.kinematics_rejected += 1;
         }
@@ -344,7 +344,8 @@ impl Pipeline {
     ) -> PlateOutput {
         self.counters.frames_in += 1;
         let check = self.plate_course.check(input.seq, input.t_ns);
-        self.counters.gaps += check.lost();
+        // Saturating: a coherent gap may be as long as the seq and clock ranges allow.
+        self.counters.gaps = self.counters.gaps.saturating_add(check.lost());
         if !check.accepted() {
             return self.republish_rejected(input, check.quality);
         }

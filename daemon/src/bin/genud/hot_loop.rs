@@ -268,7 +268,9 @@ impl HotLoop {
                 }
             }
             let latency_ns = monotonic_ns() - t_received;
-            self.knee_load.notify();
+            // iceoryx2 sets up a subscriber that joined since the last notify inside this call:
+            // its allocations are iceoryx2's, not the pipeline's.
+            alloc_count::in_ipc_scope(|| self.knee_load.notify());
             for step in output.steps.iter().flatten() {
                 if alloc_count::in_ipc_scope(|| self.steps.send(*step)).is_ok() {
                     self.steps_out += 1;
@@ -296,6 +298,7 @@ impl HotLoop {
         SharedCounters::set(&c.stale, p.stale);
         SharedCounters::set(&c.fallbacks, p.fallbacks);
         SharedCounters::set(&c.kinematics_rejected, p.kinematics_rejected);
+        SharedCounters::set(&c.kinematics_gaps, p.kinematics_gaps);
         SharedCounters::set(&c.outliers, p.outliers);
         SharedCounters::set(&c.discontinuities, p.discontinuities);
         SharedCounters::set(&c.steps_interrupted, p.steps_interrupted);

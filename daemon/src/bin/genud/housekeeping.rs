@@ -105,6 +105,7 @@ impl Housekeeping {
             stale: get(&c.stale),
             fallbacks: get(&c.fallbacks),
             kinematics_rejected: get(&c.kinematics_rejected),
+            kinematics_gaps: get(&c.kinematics_gaps),
             outliers: get(&c.outliers),
             discontinuities: get(&c.discontinuities),
             steps_interrupted: get(&c.steps_interrupted),

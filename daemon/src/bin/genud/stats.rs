@@ -22,6 +22,7 @@ pub struct SharedCounters {
     pub stale: AtomicU64,
     pub fallbacks: AtomicU64,
     pub kinematics_rejected: AtomicU64,
+    pub kinematics_gaps: AtomicU64,
     pub outliers: AtomicU64,
     pub discontinuities: AtomicU64,
     pub steps_interrupted: AtomicU64,
