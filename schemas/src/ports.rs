@@ -8,7 +8,7 @@
 
 use std::time::Duration;
 
-use iceoryx2::port::listener::Listener;
+use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
@@ -166,15 +166,20 @@ impl<T: TopicPayload> Inbox<T> {
 
     /// Sleeps until the publisher notifies or `timeout` passes. Returns early, without
     /// sleeping, when samples are already queued.
+    ///
+    /// A signal that interrupts the sleep (SIGINT and SIGTERM, which the session catches) is
+    /// a wake-up like any other, not a broken port: callers loop and ask
+    /// [`Session::interrupted`] whether to stop. (It used to end `genu record` and
+    /// `genu feedback` on Ctrl-C with "wait: InterruptSignal", exit status 1 and no summary.)
     pub fn wait(&self, timeout: Duration) -> Result<(), IpcError> {
         if self.subscriber.has_samples().unwrap_or(false) {
             let _ = self.listener.try_wait(|_| {});
             return Ok(());
         }
-        self.listener
-            .timed_wait(|_| {}, timeout)
-            .map(|_| ())
-            .map_err(|e| port_error("wait", e))
+        match self.listener.timed_wait(|_| {}, timeout) {
+            Ok(_) | Err(ListenerWaitError::InterruptSignal) => Ok(()),
+            Err(e) => Err(port_error("wait", e)),
+        }
     }
 
     /// Waits up to `timeout` for one sample.
