@@ -78,10 +78,11 @@ pub fn run(args: RecordArgs) -> anyhow::Result<()> {
         let mut got_any = false;
         while let Some(frame) = frames.try_next()? {
             got_any = true;
-            if let Some(prev) = last_seq
-                && frame.seq > prev + 1
+            // Checked: seq is the publisher's, and a seq of u64::MAX must not overflow here.
+            if let Some(next) = last_seq.and_then(|prev| prev.checked_add(1))
+                && frame.seq > next
             {
-                lost += frame.seq - prev - 1;
+                lost = lost.saturating_add(frame.seq - next);
             }
             last_seq = Some(frame.seq);
             csv::write_frame(&mut out, &frame, ns_to_s(frame.t_source_ns), &legs)?;
