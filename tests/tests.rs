@@ -12,40 +12,12 @@ use std::time::{Duration, Instant};
 use genu_schemas::ports::Session;
 use genu_schemas::{KneeLoadFrame, flags};
 
-use util::{Csv, Domain, Proc, TempDir, plates_sent};
+use util::{
+    Csv, Domain, TempDir, p99_of_three_windows, plates_sent, start_genud, start_recorder,
+    within_noise,
+};
 
 const LONG: Duration = Duration::from_secs(120);
-
-/// Starts genud and waits until it reports status (so its subscriptions exist).
-fn start_genud(d: &Domain, extra: &[&str]) -> Proc {
-    let g = d.genud(extra);
-    d.status_until(Duration::from_secs(20), |_| true);
-    g
-}
-
-/// Starts a recorder and waits until its CSV header is on disk (it is subscribed by then).
-fn start_recorder(
-    d: &Domain,
-    frames: &std::path::Path,
-    steps: &std::path::Path,
-    idle_s: &str,
-) -> Proc {
-    let r = d.genu(&[
-        "record",
-        "--out",
-        frames.to_str().unwrap(),
-        "--steps-out",
-        steps.to_str().unwrap(),
-        "--idle-timeout",
-        idle_s,
-    ]);
-    let deadline = Instant::now() + Duration::from_secs(20);
-    while !std::fs::read_to_string(frames).is_ok_and(|t| t.contains("t_s,leg")) {
-        assert!(Instant::now() < deadline, "recorder never started");
-        std::thread::sleep(Duration::from_millis(50));
-    }
-    r
-}
 
 /// One complete synthetic trial through genud: (plates sent, frames.csv, steps.csv).
 fn run_synthetic(d: &Domain, tmp: &TempDir, replay_args: &[&str]) -> (u64, Csv, Csv) {
@@ -228,27 +200,16 @@ fn a_sleeping_subscriber_does_not_slow_genud() {
     let d = Domain::new("sleeper");
     let _genud = start_genud(&d, &[]);
     let _replay = d.genu(&["replay", "--synthetic", "--seed", "4"]);
-    let p99 = |d: &Domain| -> u64 {
-        // Median of three 1-second windows, to keep one noisy window from deciding.
-        let mut v: Vec<u64> = (0..3)
-            .map(|_| {
-                std::thread::sleep(Duration::from_millis(1100));
-                d.status()["latency_p99_ns"].as_u64().unwrap()
-            })
-            .collect();
-        v.sort_unstable();
-        v[1]
-    };
     d.status_until(Duration::from_secs(20), |s| {
         s["frames_in"].as_u64() > Some(2000)
     });
-    let alone = p99(&d);
+    let alone = p99_of_three_windows(&d);
 
     // A display that subscribes with a full-depth queue and never reads.
     let session = Session::open(&d.prefix, "sleeper").unwrap();
     let sleeper = session.inbox::<KneeLoadFrame>(1024, 0).unwrap();
     let before = d.status();
-    let with_sleeper = p99(&d);
+    let with_sleeper = p99_of_three_windows(&d);
     let after = d.status();
     // What the sleeper holds: every leg solved warm reports its solve time on genud's clock.
     let mut solved = 0;
@@ -281,7 +242,7 @@ fn a_sleeping_subscriber_does_not_slow_genud() {
     assert!(after["knee_load_subscribers"].as_u64() >= Some(1));
     // Unchanged within noise: safe overflow means the sleeper costs genud nothing.
     assert!(
-        with_sleeper < (3 * alone).max(alone + 300_000),
+        within_noise(alone, with_sleeper),
         "p99 alone {alone} ns, with a sleeping subscriber {with_sleeper} ns"
     );
 }

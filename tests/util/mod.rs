@@ -193,19 +193,19 @@ impl Proc {
     pub fn wait_output(mut self, timeout: Duration) -> Output {
         let mut child = self.child.take().unwrap();
         let deadline = Instant::now() + timeout;
-        // Drain pipes on threads so a chatty child cannot block on a full pipe.
-        let mut out = child.stdout.take().unwrap();
-        let mut err = child.stderr.take().unwrap();
-        let out_t = std::thread::spawn(move || {
-            let mut v = Vec::new();
-            let _ = out.read_to_end(&mut v);
-            v
-        });
-        let err_t = std::thread::spawn(move || {
-            let mut v = Vec::new();
-            let _ = err.read_to_end(&mut v);
-            v
-        });
+        // Drain pipes on threads so a chatty child cannot block on a full pipe. A test may
+        // have taken a pipe to read it live; that one comes back empty.
+        fn drain(pipe: Option<impl Read + Send + 'static>) -> std::thread::JoinHandle<Vec<u8>> {
+            std::thread::spawn(move || {
+                let mut v = Vec::new();
+                if let Some(mut p) = pipe {
+                    let _ = p.read_to_end(&mut v);
+                }
+                v
+            })
+        }
+        let out_t = drain(child.stdout.take());
+        let err_t = drain(child.stderr.take());
         let status = loop {
             if let Some(s) = child.try_wait().unwrap() {
                 break s;
@@ -333,4 +333,51 @@ pub fn plates_sent(stderr: &[u8]) -> u64 {
         .nth(1)
         .unwrap_or_else(|| panic!("no summary in: {text}"));
     after.split_whitespace().next().unwrap().parse().unwrap()
+}
+
+/// Starts genud and waits until it reports status (so its subscriptions exist).
+pub fn start_genud(d: &Domain, extra: &[&str]) -> Proc {
+    let g = d.genud(extra);
+    d.status_until(Duration::from_secs(20), |_| true);
+    g
+}
+
+/// Starts a recorder and waits until its CSV header is on disk (it is subscribed by then).
+pub fn start_recorder(d: &Domain, frames: &Path, steps: &Path, idle_s: &str) -> Proc {
+    let r = d.genu(&[
+        "record",
+        "--out",
+        frames.to_str().unwrap(),
+        "--steps-out",
+        steps.to_str().unwrap(),
+        "--idle-timeout",
+        idle_s,
+    ]);
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while !std::fs::read_to_string(frames).is_ok_and(|t| t.contains("t_s,leg")) {
+        assert!(Instant::now() < deadline, "recorder never started");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    r
+}
+
+/// genud's receive→publish p99 (ns): the median of three 1-second status windows, so one
+/// noisy window cannot decide.
+pub fn p99_of_three_windows(d: &Domain) -> u64 {
+    let mut v: Vec<u64> = (0..3)
+        .map(|_| {
+            std::thread::sleep(Duration::from_millis(1100));
+            d.status()["latency_p99_ns"].as_u64().unwrap()
+        })
+        .collect();
+    v.sort_unstable();
+    v[1]
+}
+
+/// True when a latency `measured` is unchanged from `baseline` within the noise of a busy
+/// 2-core machine: under 3× the baseline, or under the baseline + 300 µs when it is small. A
+/// hot thread that waited on a client would miss this by orders of magnitude (a stopped
+/// subscriber for seconds).
+pub fn within_noise(baseline_ns: u64, measured_ns: u64) -> bool {
+    measured_ns < (3 * baseline_ns).max(baseline_ns + 300_000)
 }
