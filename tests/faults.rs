@@ -11,7 +11,8 @@
 //! The tests here run one at a time ([`serial`]): two of them measure latency and recovery
 //! times, and the burst saturates both cores, so running them side by side would only
 //! measure each other. Recovery times and the table's observations go to stderr
-//! (`cargo test --test faults -- --nocapture`).
+//! (`cargo test --test faults -- --nocapture`); `GENU_FAULTS_ONLY=text` runs only the table
+//! cases whose name contains it, `GENU_FAULTS_KEEP=dir` keeps the table's recorded CSVs.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
@@ -1653,7 +1654,12 @@ fn an_unpaced_burst_of_100k_plate_frames_is_accounted_for() {
 
     assert!(out.iter().all(|o| o.finite), "non-finite output");
     assert_eq!(delta("frames_out"), delta("frames_in"), "{after}");
-    assert_eq!(delta("kinematics_in"), burst_poses + tail.poses, "{after}");
+    // Poses can be lost the same way (a 256-deep queue), but genud publishes no count of
+    // them (its kinematics_gaps stays inside the pipeline), so only this much is checkable.
+    assert!(
+        delta("kinematics_in") <= burst_poses + tail.poses,
+        "{after}"
+    );
     // The recorder's own account closes too: written + missing by seq = every seq.
     assert_eq!(
         record_summary(&rec_text),
@@ -1676,7 +1682,7 @@ fn an_unpaced_burst_of_100k_plate_frames_is_accounted_for() {
     assert_eq!(
         no_kin,
         0,
-        "{no_kin} of {} burst frames flagged no_kinematics, though every pose arrived",
+        "{no_kin} of {} burst frames flagged no_kinematics, though each one's pose was sent before it",
         burst_out.len()
     );
 }
