@@ -31,20 +31,7 @@ use util::{start_recorder, within_noise};
 
 const LONG: Duration = Duration::from_secs(120);
 
-/// Quality bits of the stream-fault contract being implemented on main (they will live in
-/// `genu_schemas::flags`; switch to those names once they land there). Existing bits keep
-/// their numbers, so these are the wire values.
-mod contract {
-    /// StepEvent: the stance was ended by a discontinuity; never joined to the next.
-    pub const STEP_INTERRUPTED: u32 = 1 << 19;
-    /// A plate frame off the stream's course: rejected, the last state republished.
-    pub const STREAM_OUTLIER: u32 = 1 << 20;
-    /// A discontinuity at this frame (a real restart, or kinematics silent in stance).
-    pub const STREAM_RESTART: u32 = 1 << 21;
-    /// A segment outside the plausible lab volume, or a joint gap over the limit.
-    pub const POSE_IMPLAUSIBLE: u32 = 1 << 22;
-}
-use contract::{POSE_IMPLAUSIBLE, STEP_INTERRUPTED, STREAM_OUTLIER, STREAM_RESTART};
+use flags::{POSE_IMPLAUSIBLE, STEP_INTERRUPTED, STREAM_OUTLIER, STREAM_RESTART};
 
 /// Bits that say something was wrong with the input. A frame free of these is clean; the
 /// solver's own bits (fallback, reserves, muscle range, envelope) and `no_plate` in swing
@@ -801,7 +788,7 @@ const BAD_INPUTS: &[BadInput] = &[
     BadInput { name: "all-zero plate frame (stray)", corrupt: StrayPlate(|_| ForcePlateFrame::default()),
                bits: OUTLIER | DUPLICATE | NON_MONOTONIC, once: 0, step: 0, counts: &[(REJ, Exactly(1)), (OUT, Exactly(1))] },
     BadInput { name: "all-zero pose frame (stray)", corrupt: StrayPose(|_| zero_pose()),
-               bits: 0, once: 0, step: 0, counts: &[(KREJ, Exactly(1))] },
+               bits: 0, once: 0, step: 0, counts: &[(KREJ, Exactly(1)), (OUT, Exactly(1))] },
     BadInput { name: "garbage PlateReading::flags", corrupt: Plate(|f, _| f.plates[0].flags = 0xdead_beef),
                bits: PLATE_FLAGGED, once: 0, step: 0, counts: &[(REJ, Exactly(1))] },
     BadInput { name: "plate_count = 99", corrupt: Plate(|f, _| f.plate_count = 99),
@@ -813,13 +800,13 @@ const BAD_INPUTS: &[BadInput] = &[
     BadInput { name: "a second publisher on the same service", corrupt: SecondPublisher,
                bits: 0, once: OUTLIER, step: 0, counts: &[(REJ, Any), (OUT, AtLeast(1)), (DISC, Any)] },
     BadInput { name: "kinematics time backwards (5 ms)", corrupt: Pose(|f, p| f.t_ns = p.t_ns - 5 * MS),
-               bits: 0, once: 0, step: 0, counts: &[(KREJ, Exactly(1))] },
+               bits: 0, once: 0, step: 0, counts: &[(KREJ, Exactly(1)), (OUT, Exactly(1))] },
     BadInput { name: "kinematics seq + 1000 (a stray frame)", corrupt: StrayPose(|p| KinematicsFrame { seq: p.seq + 1000, t_ns: p.t_ns + 5 * MS, ..*p }),
-               bits: 0, once: 0, step: 0, counts: &[(KREJ, Exactly(1))] },
+               bits: 0, once: 0, step: 0, counts: &[(KREJ, Exactly(1)), (OUT, Exactly(1))] },
     BadInput { name: "publisher restart (seq to 0, clock runs on)", corrupt: Restart,
-               bits: OUTLIER | DUPLICATE, once: RESTART, step: STEP_INTERRUPTED, counts: &[(REJ, Exactly(1)), (OUT, Exactly(1)), (DISC, Exactly(2)), (KREJ, Exactly(1))] },
+               bits: OUTLIER | DUPLICATE, once: RESTART, step: STEP_INTERRUPTED, counts: &[(REJ, Exactly(1)), (OUT, Exactly(2)), (DISC, Exactly(2)), (KREJ, Exactly(1))] },
     BadInput { name: "kinematics t_ns = u64::MAX", corrupt: Pose(|f, _| f.t_ns = u64::MAX),
-               bits: 0, once: 0, step: 0, counts: &[(KREJ, Exactly(1))] },
+               bits: 0, once: 0, step: 0, counts: &[(KREJ, Exactly(1)), (OUT, Exactly(1))] },
     BadInput { name: "plate t_ns = u64::MAX", corrupt: Plate(|f, _| f.t_ns = u64::MAX),
                bits: OUTLIER, once: 0, step: 0, counts: &[(REJ, Exactly(1)), (OUT, Exactly(1))] },
     BadInput { name: "seq = u64::MAX (a stray frame)", corrupt: StrayPlate(|p| ForcePlateFrame { seq: u64::MAX, t_ns: p.t_ns + MS / 2, ..*p }),
@@ -827,7 +814,7 @@ const BAD_INPUTS: &[BadInput] = &[
 ];
 
 // Short names for the table.
-use contract::{
+use flags::{
     POSE_IMPLAUSIBLE as IMPLAUSIBLE, STREAM_OUTLIER as OUTLIER, STREAM_RESTART as RESTART,
 };
 use flags::{
@@ -1393,11 +1380,12 @@ fn check_case(
     // point, each leg has a whole clean step within the case.
     let secs = |ns: u64| ns as f64 * 1e-9;
     let (t_start, t_end) = (secs(run.t_start_ns), secs(run.t_end_ns));
-    let t_inject = t_start + INJECT_MS as f64 * 1e-3;
     let t_settle = t_start + run.settle_slot as f64 * 1e-3;
+    // From the case's start: an interrupted stance ends at its last frame before the
+    // discontinuity, which may be the frame before the injection.
     let mine: Vec<&StepRow> = steps
         .iter()
-        .filter(|s| s.t_off > t_inject - 1e-6 && s.t_off <= t_end + 1e-6)
+        .filter(|s| s.t_off > t_start + 1e-6 && s.t_off <= t_end + 1e-6)
         .collect();
     if case.step != 0 && !mine.iter().any(|s| s.quality & case.step == case.step) {
         failures.push(format!(

@@ -22,6 +22,10 @@ const TIME_TOLERANCE_PERIODS: f64 = 0.5;
 const TIME_TOLERANCE_FRACTION: f64 = 0.1;
 /// On-course intervals averaged into the period (EMA weight 1/n, n capped here).
 const PERIOD_AVERAGE_FRAMES: u32 = 64;
+/// Seqs of rejected frames remembered between two on-course frames, so that a frame whose
+/// time was wild but whose seq was in place is not also counted as lost. Beyond this many in
+/// a row, the further ones count as lost (they are still published, flagged).
+const REJECTED_SEQS: usize = 4;
 
 /// How far a stream may step and still be on course.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -97,6 +101,8 @@ pub struct StreamCourse {
     candidate: Option<Mark>,
     period_ns: Option<f64>,
     period_samples: u32,
+    rejected_seqs: [u64; REJECTED_SEQS],
+    rejected_count: usize,
 }
 
 /// How `next` stands against `from`, by seq and time alone.
@@ -119,6 +125,8 @@ impl StreamCourse {
             candidate: None,
             period_ns: None,
             period_samples: 0,
+            rejected_seqs: [0; REJECTED_SEQS],
+            rejected_count: 0,
         }
     }
 
@@ -142,9 +150,10 @@ impl StreamCourse {
             && self.coherent(seq_step, dt_ns)
         {
             self.learn_period(seq_step, dt_ns);
+            let lost = (seq_step - 1).saturating_sub(self.rejected_within(reference, next));
             self.reference = Some(next);
             self.candidate = None;
-            let lost = seq_step - 1;
+            self.rejected_count = 0;
             return CourseCheck {
                 course: Course::Continues { lost },
                 quality: if lost > 0 { flags::SEQ_GAP } else { 0 },
@@ -168,6 +177,10 @@ impl StreamCourse {
             return check;
         }
         self.candidate = Some(next);
+        if self.rejected_count < REJECTED_SEQS {
+            self.rejected_seqs[self.rejected_count] = seq;
+            self.rejected_count += 1;
+        }
         CourseCheck {
             course: Course::Outlier,
             quality: flags::STREAM_OUTLIER
@@ -181,9 +194,25 @@ impl StreamCourse {
         }
     }
 
+    /// Rejected frames since `from` whose seqs lie strictly between `from` and `next`: they
+    /// were published (flagged), so they are not lost.
+    fn rejected_within(&self, from: Mark, next: Mark) -> u64 {
+        let (low, high) = (from.seq, next.seq);
+        let mut seen = [0u64; REJECTED_SEQS];
+        let mut count = 0;
+        for &seq in &self.rejected_seqs[..self.rejected_count] {
+            if low < seq && seq < high && !seen[..count].contains(&seq) {
+                seen[count] = seq;
+                count += 1;
+            }
+        }
+        count as u64
+    }
+
     fn restart(&mut self, next: Mark, lost: u64) -> CourseCheck {
         self.reference = Some(next);
         self.candidate = None;
+        self.rejected_count = 0;
         // The new course may run at another rate: learn it afresh.
         self.period_ns = None;
         self.period_samples = 0;
@@ -293,9 +322,11 @@ mod tests {
             let bad = c.check(seq, t);
             assert_eq!(bad.course, Course::Outlier, "({seq}, {t})");
             assert_ne!(bad.quality & flags::STREAM_OUTLIER, 0);
-            // The stream goes on as if the wild frame had not been there.
+            // The stream goes on as if the wild frame had not been there. A wild frame whose
+            // seq was the stream's own (20) was published, flagged: it is not lost.
             let next = c.check(21, 21 * MS);
-            assert_eq!(next.course, Course::Continues { lost: 1 }, "({seq}, {t})");
+            let lost = u64::from(seq != 20);
+            assert_eq!(next.course, Course::Continues { lost }, "({seq}, {t})");
             clean(&mut c, 22, 22 * MS, 10);
         }
     }

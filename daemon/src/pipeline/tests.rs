@@ -245,8 +245,8 @@ fn bad_input_is_flagged_counted_and_never_fatal() {
 
     let c = w.pipeline.counters();
     assert_eq!(c.frames_in, 100 + 5 + 10);
-    // The back frame's seq was skipped over by the stream (it was rejected), and 5 more.
-    assert_eq!(c.gaps, 1 + 5);
+    // The rejected frames' seqs were published (flagged): only the 5 never sent are lost.
+    assert_eq!(c.gaps, 5);
     assert_eq!(c.rejected, 4, "{c:?}");
     assert_eq!(c.outliers, 2);
     assert_eq!(c.discontinuities, 0);
@@ -290,8 +290,9 @@ fn lone_wild_frames_never_poison_the_stream() {
     assert_eq!(w.steps_with(flags::STEP_INTERRUPTED), 0);
     assert!(w.steps.len() >= steps_before + 8, "{}", w.steps.len());
     let c = w.pipeline.counters();
-    // Each skipped-over seq is one frame without its own output: 3, not 1.8e19.
-    assert_eq!(c.gaps - gaps_before, 3);
+    // The two frames whose seq was replaced left their own seq unseen: 2, not 1.8e19. The
+    // one whose time was wild kept its seq and was published, flagged: not lost.
+    assert_eq!(c.gaps - gaps_before, 2);
     assert_eq!(c.outliers, 4);
     assert_eq!(c.discontinuities, 0);
 }
