@@ -5,9 +5,13 @@
 //!
 //! A client whose daemon restarts keeps its ports: the service outlives the daemon while a
 //! client holds it, and the new daemon's publisher connects on its first send.
+//!
+//! When the last session of a domain closes cleanly, nothing of the domain stays in
+//! `/dev/shm` or `/tmp/iceoryx2` (see `LastOneOut` for the one file iceoryx2 would keep).
 
 use std::time::Duration;
 
+use iceoryx2::identifiers::UniqueNodeId;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
@@ -50,9 +54,16 @@ fn port_error(what: &str, e: impl core::fmt::Debug) -> IpcError {
 }
 
 /// A node in a genu domain. Ports borrow nothing from it but must not outlive it.
+///
+/// Dropping the last session of a domain on the machine leaves nothing of the domain behind:
+/// iceoryx2 removes the node's own files, and [`LastOneOut`] removes the one file iceoryx2
+/// keeps on purpose.
 pub struct Session {
     node: Node<ipc::Service>,
     prefix: String,
+    // Must stay declared after `node`: fields drop in declaration order, and the check for
+    // other nodes is only meaningful once this node has removed its own files.
+    _last_one_out: LastOneOut,
 }
 
 impl Session {
@@ -60,9 +71,14 @@ impl Session {
     /// [`Session::interrupted`] can end loops cleanly.
     pub fn open(prefix: &str, name: &str) -> Result<Session, IpcError> {
         let node = services::create_node(prefix, name, true)?;
+        let last_one_out = LastOneOut {
+            config: node.config().clone(),
+            own_id: *node.id(),
+        };
         Ok(Session {
             node,
             prefix: prefix.to_string(),
+            _last_one_out: last_one_out,
         })
     }
 
@@ -132,6 +148,55 @@ impl Session {
             publisher,
             notifier,
         })
+    }
+}
+
+/// Removes the domain's node-counter segment when the last node of the domain leaves.
+///
+/// What the file is: every iceoryx2 0.10 node id is (time, pid, counter), and the counter
+/// comes from a 16-byte shared-memory segment per prefix, iceoryx2's private
+/// `GlobalManagementSegment` (`src/node/global_management_segment.rs`), named
+/// `/dev/shm/<prefix>_<hash>_node.0_10_0.global_mgmt`. `NodeBuilder::create` opens or creates it
+/// only to increment the counter and closes it again at once. iceoryx2 creates it without
+/// ownership (`has_ownership(false)`: it outlives every process, by design, so the counter
+/// keeps counting) and with `enable_global_access(true)` (mode 0666, so nodes of different
+/// users share one counter). Nothing in iceoryx2 removes it except a `#[doc(hidden)]` test
+/// helper, so without this guard every prefix ever used stays in `/dev/shm`.
+///
+/// Why removing it is safe: the segment holds no state any live node depends on. Nobody keeps
+/// it mapped; a node being created while it is unlinked keeps its open mapping and gets its
+/// counter value as usual, and one that finds the name gone creates a fresh segment (its
+/// `open_or_create` falls back to create), at 0, exactly as the domain's first node did. Node
+/// ids stay unique through pid and creation time in nanoseconds. To also keep within the
+/// helper's stated contract (no other process in the domain), it runs only when iceoryx2 lists
+/// no node of the domain but this one: none alive, dead (the dropped node has already cleaned
+/// those it could), inaccessible or undefined. A failed listing keeps the file.
+struct LastOneOut {
+    config: Config,
+    own_id: UniqueNodeId,
+}
+
+impl Drop for LastOneOut {
+    fn drop(&mut self) {
+        let mut others = false;
+        let listed = Node::<ipc::Service>::list(&self.config, |state| {
+            if *state.node_id() == self.own_id {
+                // Still listed when ports outlive their session; it goes with the last port.
+                CallbackProgression::Continue
+            } else {
+                others = true;
+                CallbackProgression::Stop
+            }
+        });
+        if listed.is_err() || others {
+            return;
+        }
+        // SAFETY: the contract is that no other process uses the domain; the listing above
+        // found no other node, and the type doc explains why a node created concurrently is
+        // not harmed either. A failure (already gone, or another user's file) leaves nothing
+        // to do at exit.
+        let _ =
+            unsafe { iceoryx2::testing::remove_global_mgmt_segment::<ipc::Service>(&self.config) };
     }
 }
 

@@ -163,8 +163,9 @@ pub fn config_for_prefix(prefix: &str) -> Result<Config, OpenError> {
 }
 
 /// Creates a node in the `prefix` domain. `handle_signals` lets iceoryx2 capture
-/// SIGINT/SIGTERM so that `SignalHandler`-based shutdown checks see them.
-pub fn create_node(
+/// SIGINT/SIGTERM so that `SignalHandler`-based shutdown checks see them. Crate-private: every
+/// node goes through [`crate::ports::Session`], which removes what iceoryx2 leaves behind.
+pub(crate) fn create_node(
     prefix: &str,
     name: &str,
     handle_signals: bool,
