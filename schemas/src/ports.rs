@@ -12,7 +12,7 @@
 use std::time::Duration;
 
 use iceoryx2::identifiers::UniqueNodeId;
-use iceoryx2::port::listener::Listener;
+use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
@@ -230,16 +230,20 @@ impl<T: TopicPayload> Inbox<T> {
     }
 
     /// Sleeps until the publisher notifies or `timeout` passes. Returns early, without
-    /// sleeping, when samples are already queued.
+    /// sleeping, when samples are already queued. `Err(Interrupted)` when a signal cut the
+    /// wait short.
     pub fn wait(&self, timeout: Duration) -> Result<(), IpcError> {
         if self.subscriber.has_samples().unwrap_or(false) {
             let _ = self.listener.try_wait(|_| {});
             return Ok(());
         }
-        self.listener
-            .timed_wait(|_| {}, timeout)
-            .map(|_| ())
-            .map_err(|e| port_error("wait", e))
+        // A signal interrupts the wait's syscall; reporting it as `Interrupted` lets callers
+        // that stop on SIGTERM exit cleanly instead of failing with a port error.
+        match self.listener.timed_wait(|_| {}, timeout) {
+            Ok(_) => Ok(()),
+            Err(ListenerWaitError::InterruptSignal) => Err(IpcError::Interrupted),
+            Err(e) => Err(port_error("wait", e)),
+        }
     }
 
     /// Waits up to `timeout` for one sample.
