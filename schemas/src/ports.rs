@@ -9,6 +9,7 @@
 //! When the last session of a domain closes cleanly, nothing of the domain stays in
 //! `/dev/shm` or `/tmp/iceoryx2` (see `LastOneOut` for the one file iceoryx2 would keep).
 
+use std::sync::Arc;
 use std::time::Duration;
 
 use iceoryx2::identifiers::UniqueNodeId;
@@ -55,15 +56,18 @@ fn port_error(what: &str, e: impl core::fmt::Debug) -> IpcError {
 
 /// A node in a genu domain. Ports borrow nothing from it but must not outlive it.
 ///
-/// Dropping the last session of a domain on the machine leaves nothing of the domain behind:
-/// iceoryx2 removes the node's own files, and [`LastOneOut`] removes the one file iceoryx2
-/// keeps on purpose.
+/// Closing the last session of a domain on the machine leaves nothing of the domain behind:
+/// iceoryx2 removes a node's own files once the node and every port made from it are dropped,
+/// and `LastOneOut` then removes the one file iceoryx2 keeps on purpose.
 pub struct Session {
     node: Node<ipc::Service>,
     prefix: String,
-    // Must stay declared after `node`: fields drop in declaration order, and the check for
-    // other nodes is only meaningful once this node has removed its own files.
-    _last_one_out: LastOneOut,
+    // Shared with every port of this session and declared after their iceoryx2 handles
+    // (fields drop in declaration order), so it runs after the last of them is gone: only
+    // then has iceoryx2 removed this node, and only then does the check for other nodes mean
+    // anything. genud's two threads close their sessions at the same moment, and a session
+    // dropped before its ports would otherwise see its sibling still alive, and vice versa.
+    last_one_out: Arc<LastOneOut>,
 }
 
 impl Session {
@@ -71,14 +75,14 @@ impl Session {
     /// [`Session::interrupted`] can end loops cleanly.
     pub fn open(prefix: &str, name: &str) -> Result<Session, IpcError> {
         let node = services::create_node(prefix, name, true)?;
-        let last_one_out = LastOneOut {
+        let last_one_out = Arc::new(LastOneOut {
             config: node.config().clone(),
             own_id: *node.id(),
-        };
+        });
         Ok(Session {
             node,
             prefix: prefix.to_string(),
-            _last_one_out: last_one_out,
+            last_one_out,
         })
     }
 
@@ -127,6 +131,7 @@ impl Session {
         Ok(Inbox {
             subscriber,
             listener,
+            _last_one_out: Arc::clone(&self.last_one_out),
         })
     }
 
@@ -147,6 +152,7 @@ impl Session {
         Ok(Outbox {
             publisher,
             notifier,
+            _last_one_out: Arc::clone(&self.last_one_out),
         })
     }
 }
@@ -181,7 +187,8 @@ impl Drop for LastOneOut {
         let mut others = false;
         let listed = Node::<ipc::Service>::list(&self.config, |state| {
             if *state.node_id() == self.own_id {
-                // Still listed when ports outlive their session; it goes with the last port.
+                // Not expected (this runs after the node's last handle is gone), but if
+                // something still held it, the file is safe to remove all the same.
                 CallbackProgression::Continue
             } else {
                 others = true;
@@ -204,6 +211,8 @@ impl Drop for LastOneOut {
 pub struct Inbox<T: TopicPayload> {
     subscriber: Subscriber<ipc::Service, T, ()>,
     listener: Listener<ipc::Service>,
+    // Last: see `Session::last_one_out`.
+    _last_one_out: Arc<LastOneOut>,
 }
 
 impl<T: TopicPayload> Inbox<T> {
@@ -269,6 +278,8 @@ impl<T: TopicPayload> Inbox<T> {
 pub struct Outbox<T: TopicPayload> {
     publisher: Publisher<ipc::Service, T, ()>,
     notifier: Notifier<ipc::Service>,
+    // Last: see `Session::last_one_out`.
+    _last_one_out: Arc<LastOneOut>,
 }
 
 impl<T: TopicPayload> Outbox<T> {
