@@ -106,21 +106,16 @@ fn every_input_seq_yields_exactly_one_output_frame() {
     assert_eq!(status["gaps"].as_u64(), Some(0), "{status}");
     assert_eq!(status["hot_loop_allocations"].as_u64(), Some(0), "{status}");
     assert_eq!(status["fallbacks"].as_u64(), Some(0), "{status}");
-    // SIGTERM is a clean stop.
-    let out = genud.terminate(Duration::from_secs(20));
-    assert!(
-        out.status.success(),
-        "genud exit: {:?} {}",
-        out.status,
-        String::from_utf8_lossy(&out.stderr)
-    );
+    // SIGTERM is a clean stop, and the last process of the prefix leaves nothing behind.
+    genud.stop();
+    d.assert_clean();
 }
 
 #[test]
 fn step_event_count_equals_the_generated_stance_count() {
     let d = Domain::new("steps");
     let tmp = TempDir::new("steps");
-    let _genud = start_genud(&d, &[]);
+    let genud = start_genud(&d, &[]);
     let (_, _, steps) = run_synthetic(&d, &tmp, &["--steps", "12", "--seed", "5"]);
     assert_eq!(steps.rows.len(), 12, "{:?}", steps.rows);
     let legs: Vec<&str> = steps.rows.iter().map(|r| r[0].as_str()).collect();
@@ -130,6 +125,8 @@ fn step_event_count_equals_the_generated_stance_count() {
     for p in steps.f64s("peak1_medial_n") {
         assert!((500.0..3000.0).contains(&p), "{p}");
     }
+    genud.stop();
+    d.assert_clean();
 }
 
 #[test]
@@ -137,12 +134,14 @@ fn medial_thrust_lowers_the_first_peak_medial_force() {
     let mean_peak = |thrust: bool| {
         let d = Domain::new(if thrust { "thrust" } else { "normal" });
         let tmp = TempDir::new("thrust");
-        let _genud = start_genud(&d, &[]);
+        let genud = start_genud(&d, &[]);
         let mut args = vec!["--steps", "10", "--seed", "9"];
         if thrust {
             args.push("--medial-thrust");
         }
         let (_, _, steps) = run_synthetic(&d, &tmp, &args);
+        genud.stop();
+        d.assert_clean();
         assert_eq!(steps.rows.len(), 10);
         let p = steps.f64s("peak1_medial_n");
         let kam = steps.f64s("peak_kam_nm");
@@ -221,13 +220,17 @@ fn killed_publisher_is_picked_up_again_after_restart() {
     assert_ne!(q[2 * restarts[0]] as u32 & flags::DUPLICATE_SEQ, 0);
     assert!(Csv::read(&steps).rows.len() >= 6, "steps after the restart");
     assert_eq!(after["gaps"].as_u64(), Some(0));
+    // The killed replay's files went with a dead-node cleanup (genud's housekeeping or the
+    // second replay's node creation); the clean exits took the rest.
+    genud.stop();
+    d.assert_clean();
 }
 
 #[test]
 fn a_sleeping_subscriber_does_not_slow_genud() {
     let d = Domain::new("sleeper");
-    let _genud = start_genud(&d, &[]);
-    let _replay = d.genu(&["replay", "--synthetic", "--seed", "4"]);
+    let genud = start_genud(&d, &[]);
+    let replay = d.genu(&["replay", "--synthetic", "--seed", "4"]);
     let p99 = |d: &Domain| -> u64 {
         // Median of three 1-second windows, to keep one noisy window from deciding.
         let mut v: Vec<u64> = (0..3)
@@ -269,6 +272,11 @@ fn a_sleeping_subscriber_does_not_slow_genud() {
         "{solved} warm-solved legs in the sleeper's queue"
     );
     drop(sleeper);
+    // This test process is a node of the domain too; it leaves before the others.
+    drop(session);
+    replay.stop();
+    genud.stop();
+    d.assert_clean();
 
     let in_delta = after["frames_in"].as_u64().unwrap() - before["frames_in"].as_u64().unwrap();
     let out_delta = after["frames_out"].as_u64().unwrap() - before["frames_out"].as_u64().unwrap();
@@ -315,16 +323,7 @@ fn bad_config_fails_before_any_port_opens_and_names_key_and_line() {
         "{err}"
     );
     // Nothing of the domain was created.
-    let shm: Vec<_> = std::fs::read_dir("/dev/shm")
-        .unwrap()
-        .flatten()
-        .filter(|e| {
-            e.file_name()
-                .to_string_lossy()
-                .starts_with(&format!("{}_", d.prefix))
-        })
-        .collect();
-    assert!(shm.is_empty());
+    d.assert_clean();
 }
 
 #[test]
@@ -375,14 +374,14 @@ fn clients_pick_up_a_restarted_daemon_by_themselves() {
     std::thread::sleep(Duration::from_millis(500));
     let rows_before = Csv::read(&frames).rows.len();
 
-    let _second = d.genud(&[]);
+    let second = d.genud(&[]);
     let second_started = Instant::now();
     // A report younger than the second daemon can only come from it.
     d.status_until(Duration::from_secs(20), |s| {
         let young = s["uptime_ns"].as_u64().unwrap() < second_started.elapsed().as_nanos() as u64;
         young && s["frames_out"].as_u64() > Some(1000)
     });
-    replay.signal(libc::SIGTERM);
+    replay.stop();
     let rec = recorder.wait_output(LONG);
     assert!(
         rec.status.success(),
@@ -399,6 +398,9 @@ fn clients_pick_up_a_restarted_daemon_by_themselves() {
     // The replay never stopped, so its seqs run on; the recorder sees the downtime as a gap.
     let seqs: Vec<u64> = csv.u64s("seq").into_iter().step_by(2).collect();
     assert!(seqs.windows(2).all(|w| w[1] > w[0]));
+    // The killed daemon's files went when the second one's node was created.
+    second.stop();
+    d.assert_clean();
 }
 
 #[test]
@@ -414,7 +416,7 @@ fn a_replayed_recording_gives_the_same_steps_live_as_offline() {
         "[subject]\nmass_kg = 62.6\nheight_m = 1.78\n[plates]\nmapping = \"auto\"\n[solver]\nbudget_us = 1000000\n",
     )
     .unwrap();
-    let _genud = start_genud(&d, &["--config", config.to_str().unwrap()]);
+    let genud = start_genud(&d, &["--config", config.to_str().unwrap()]);
     let frames = tmp.path("frames.csv");
     let steps = tmp.path("steps.csv");
     let recorder = start_recorder(&d, &frames, &steps, "2");
@@ -426,6 +428,8 @@ fn a_replayed_recording_gives_the_same_steps_live_as_offline() {
     );
     let sent = plates_sent(&out.stderr);
     assert!(recorder.wait_output(LONG).status.success());
+    genud.stop();
+    d.assert_clean();
 
     let offline = tmp.path("offline");
     // analyze touches no IPC, so it takes no --prefix.

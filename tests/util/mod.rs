@@ -1,10 +1,13 @@
 //! Test fixtures for the end-to-end tests: real `genud` and `genu` processes over real
-//! iceoryx2 shared memory, each test in its own domain prefix, with its shared-memory files
-//! removed afterwards and every child killed if the test ends early.
+//! iceoryx2 shared memory, each test in its own domain prefix. A test that stops its
+//! processes cleanly checks that the prefix left nothing behind (`Domain::assert_clean`); if it
+//! ends early, every child is killed and the prefix's files are removed anyway.
 
 #![allow(dead_code, clippy::unwrap_used, clippy::expect_used)]
 
 use std::io::Read;
+
+use iceoryx2::prelude::SemanticString;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::sync::Once;
@@ -48,7 +51,8 @@ pub fn bin(name: &str) -> PathBuf {
     path
 }
 
-/// A private iceoryx2 domain for one test. Dropping it removes the domain's files.
+/// A private iceoryx2 domain for one test. Dropping it removes the domain's files, a safety net
+/// for a test that failed before `assert_clean`.
 pub struct Domain {
     pub prefix: String,
 }
@@ -68,16 +72,73 @@ impl Domain {
         d
     }
 
+    /// Where iceoryx2 puts this domain's files: `/dev/shm` (shared memory; POSIX shm is
+    /// always there on Linux) and the config's root, service and node directories. Node
+    /// details sit one level deeper, in `<node dir>/<node id>/`, a directory whose name has
+    /// no prefix.
+    fn dirs(&self) -> (Vec<PathBuf>, PathBuf) {
+        let cfg = genu_schemas::services::config_for_prefix(&self.prefix).unwrap();
+        let path = |p: &[u8]| PathBuf::from(String::from_utf8_lossy(p).into_owned());
+        let g = &cfg.global;
+        let node_dir = path(g.node_dir().as_bytes());
+        let flat = vec![
+            PathBuf::from("/dev/shm"),
+            path(g.root_path().as_bytes()),
+            path(g.service_dir().as_bytes()),
+            node_dir.clone(),
+        ];
+        (flat, node_dir)
+    }
+
+    /// Every file or directory of this domain that exists now.
+    fn leftovers(&self) -> Vec<PathBuf> {
+        let file_prefix = format!("{}_", self.prefix);
+        let (flat, node_dir) = self.dirs();
+        let mut found = Vec::new();
+        for dir in &flat {
+            found.extend(matching(dir, &file_prefix));
+        }
+        for sub in subdirs(&node_dir) {
+            found.extend(matching(&sub, &file_prefix));
+        }
+        found.sort();
+        found.dedup();
+        found
+    }
+
     fn remove_files(&self) {
         let file_prefix = format!("{}_", self.prefix);
-        for dir in [
-            "/dev/shm",
-            "/tmp/iceoryx2",
-            "/tmp/iceoryx2/services",
-            "/tmp/iceoryx2/nodes",
-        ] {
-            remove_matching(Path::new(dir), &file_prefix);
+        let (flat, node_dir) = self.dirs();
+        for dir in &flat {
+            remove_all(&matching(dir, &file_prefix));
         }
+        // A node directory is one node's, and a node is in one domain, so a directory holding
+        // this domain's files is this domain's: empty it and remove it. Directories without
+        // them are left alone, even empty ones (another domain's node may be filling it).
+        for sub in subdirs(&node_dir) {
+            let mine = matching(&sub, &file_prefix);
+            if !mine.is_empty() {
+                remove_all(&mine);
+                let _ = std::fs::remove_dir(&sub);
+            }
+        }
+    }
+
+    /// Panics naming every file this domain left behind. Call it once every process of the
+    /// domain has exited cleanly: a clean exit must leave nothing (README, "Shared memory and
+    /// users").
+    pub fn assert_clean(&self) {
+        let left = self.leftovers();
+        assert!(
+            left.is_empty(),
+            "prefix {} left {} file(s) behind:\n{}",
+            self.prefix,
+            left.len(),
+            left.iter()
+                .map(|p| p.display().to_string())
+                .collect::<Vec<_>>()
+                .join("\n")
+        );
     }
 
     /// `genud` in this domain with extra arguments.
@@ -102,16 +163,23 @@ impl Domain {
 
     /// `genu status --json`, parsed.
     pub fn status(&self) -> serde_json::Value {
-        let out = self.genu_output(&["status", "--json"], Duration::from_secs(10));
-        assert!(
-            out.status.success(),
-            "status failed: {}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        serde_json::from_slice(&out.stdout).unwrap()
+        self.try_status()
+            .unwrap_or_else(|e| panic!("status failed: {e}"))
     }
 
-    /// Polls status until `pred` holds (or panics after `timeout`).
+    /// `genu status --json`, parsed, or its stderr when no report came.
+    fn try_status(&self) -> Result<serde_json::Value, String> {
+        let out = self.genu_output(&["status", "--json"], Duration::from_secs(10));
+        if out.status.success() {
+            Ok(serde_json::from_slice(&out.stdout).unwrap())
+        } else {
+            Err(String::from_utf8_lossy(&out.stderr).into_owned())
+        }
+    }
+
+    /// Polls status until `pred` holds (or panics after `timeout`). A poll that gets no report
+    /// is retried too: a genud that is still starting on a loaded machine can take longer than
+    /// one `genu status` waits.
     pub fn status_until(
         &self,
         timeout: Duration,
@@ -119,13 +187,14 @@ impl Domain {
     ) -> serde_json::Value {
         let deadline = Instant::now() + timeout;
         loop {
-            let s = self.status();
-            if pred(&s) {
-                return s;
-            }
+            let last = match self.try_status() {
+                Ok(s) if pred(&s) => return s,
+                Ok(s) => s.to_string(),
+                Err(e) => format!("no report: {e}"),
+            };
             assert!(
                 Instant::now() < deadline,
-                "status never satisfied the condition: {s}"
+                "status never satisfied the condition: {last}"
             );
             std::thread::sleep(Duration::from_millis(300));
         }
@@ -138,22 +207,38 @@ impl Drop for Domain {
     }
 }
 
-fn remove_matching(dir: &Path, file_prefix: &str) {
+/// Entries of `dir` whose names start with `file_prefix`.
+fn matching(dir: &Path, file_prefix: &str) -> Vec<PathBuf> {
     let Ok(entries) = std::fs::read_dir(dir) else {
-        return;
+        return Vec::new();
     };
-    for e in entries.flatten() {
-        let name = e.file_name();
-        let name = name.to_string_lossy();
-        if name.starts_with(file_prefix) {
-            let p = e.path();
-            if p.is_dir() {
-                let _ = std::fs::remove_dir_all(&p);
-            } else {
-                let _ = std::fs::remove_file(&p);
-            }
+    entries
+        .flatten()
+        .filter(|e| e.file_name().to_string_lossy().starts_with(file_prefix))
+        .map(|e| e.path())
+        .collect()
+}
+
+fn remove_all(paths: &[PathBuf]) {
+    for p in paths {
+        if p.is_dir() {
+            let _ = std::fs::remove_dir_all(p);
+        } else {
+            let _ = std::fs::remove_file(p);
         }
     }
+}
+
+/// Subdirectories of `dir` (iceoryx2's per-node directories).
+fn subdirs(dir: &Path) -> Vec<PathBuf> {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return Vec::new();
+    };
+    entries
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| p.is_dir())
+        .collect()
 }
 
 /// A child process that is killed when dropped, so a failing test leaves nothing running.
@@ -233,6 +318,19 @@ impl Proc {
     pub fn terminate(self, timeout: Duration) -> Output {
         self.signal(libc::SIGTERM);
         self.wait_output(timeout)
+    }
+
+    /// SIGTERM, and panic unless the process exits with status 0 (its stderr in the message).
+    pub fn stop(self) -> Output {
+        let name = self.name;
+        let out = self.terminate(Duration::from_secs(20));
+        assert!(
+            out.status.success(),
+            "{name} did not stop cleanly: {:?} {}",
+            out.status,
+            String::from_utf8_lossy(&out.stderr)
+        );
+        out
     }
 }
 
