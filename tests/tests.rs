@@ -295,6 +295,23 @@ fn a_sleeping_subscriber_does_not_slow_genud() {
 }
 
 #[test]
+fn logs_to_a_pipe_are_plain_text() {
+    let d = Domain::new("plainlog");
+    // At info genud logs its start-up lines; the status round trip proves it is running.
+    let genud = d.genud_logging("info", &[]);
+    d.status_until(Duration::from_secs(20), |_| true);
+    std::thread::sleep(Duration::from_secs(1));
+    let out = genud.stop();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("genud running"), "{err}");
+    assert!(
+        !err.contains("\x1b["),
+        "colour codes in redirected stderr: {err:?}"
+    );
+    d.assert_clean();
+}
+
+#[test]
 fn bad_config_fails_before_any_port_opens_and_names_key_and_line() {
     let tmp = TempDir::new("cfg");
     let path = tmp.path("genu.toml");

@@ -143,9 +143,14 @@ impl Domain {
 
     /// `genud` in this domain with extra arguments.
     pub fn genud(&self, extra: &[&str]) -> Proc {
+        self.genud_logging("warn", extra)
+    }
+
+    /// `genud` in this domain logging at `GENU_LOG=level`.
+    pub fn genud_logging(&self, level: &str, extra: &[&str]) -> Proc {
         let mut cmd = Command::new(bin("genud"));
         cmd.args(["--prefix", &self.prefix]).args(extra);
-        cmd.env("GENU_LOG", "warn");
+        cmd.env("GENU_LOG", level);
         Proc::spawn("genud", cmd)
     }
 

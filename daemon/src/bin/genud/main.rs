@@ -9,6 +9,7 @@ mod housekeeping;
 mod realtime;
 mod stats;
 
+use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Duration;
@@ -71,6 +72,13 @@ enum WaitArg {
     Hybrid,
 }
 
+/// Logs to stderr at `GENU_LOG`'s level, in colour only for a person at a terminal: a
+/// redirected stderr (a file, a pipe, journald) gets plain text, and a set `NO_COLOR`
+/// (no-color.org) turns colour off on a terminal too, as tracing-subscriber's own default does.
+///
+/// iceoryx2's own messages (warnings and worse) go through its console logger, which makes the
+/// same terminal check on stderr for every line and writes plain text when redirected; it does
+/// not look at `NO_COLOR`.
 fn init_logging() {
     let level = match std::env::var("GENU_LOG").as_deref() {
         Ok("error") => tracing::Level::ERROR,
@@ -79,9 +87,12 @@ fn init_logging() {
         Ok("trace") => tracing::Level::TRACE,
         _ => tracing::Level::INFO,
     };
+    let colour = std::io::stderr().is_terminal()
+        && std::env::var_os("NO_COLOR").is_none_or(|v| v.is_empty());
     tracing_subscriber::fmt()
         .with_max_level(level)
         .with_writer(std::io::stderr)
+        .with_ansi(colour)
         .with_target(false)
         .init();
     iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Warn);
