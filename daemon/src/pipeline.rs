@@ -310,7 +310,9 @@ impl Pipeline {
     pub fn push_kinematics(&mut self, frame: &KinematicsFrame) {
         let r = self.kinematics.push(frame);
         self.counters.kinematics_in += 1;
-        self.counters.kinematics_gaps += r.lost;
+        // A publisher may jump its seq anywhere (a restart, a bug, garbage); the counters
+        // saturate rather than overflow, which would panic in a debug build.
+        self.counters.kinematics_gaps = self.counters.kinematics_gaps.saturating_add(r.lost);
         if r.quality & !flags::SEQ_GAP != 0 {
             self.counters.kinematics_rejected += 1;
         }
@@ -333,7 +335,7 @@ impl Pipeline {
         self.counters.frames_in += 1;
         let previous_t = self.sequence.last_t_ns();
         let check = self.sequence.check(input.seq, input.t_ns);
-        self.counters.gaps += check.lost;
+        self.counters.gaps = self.counters.gaps.saturating_add(check.lost); // see push_kinematics
         let mut frame_quality = check.quality;
 
         if !check.advances_time {
@@ -726,6 +728,22 @@ mod tests {
         assert_eq!(c.frames_in, 6);
         assert_eq!(c.gaps, 7);
         assert_eq!(c.rejected, 4, "{c:?}");
+    }
+
+    #[test]
+    fn regression_seq_jumps_near_u64_max_saturate_the_gap_counters() {
+        // fuzz/seeds/plate_frame/regression-5775bce9979f: two jumps of almost 2⁶⁴ overflowed.
+        let mut p = Pipeline::new(&fixed_config()).unwrap();
+        let mut t = 0;
+        for seq in [0, u64::MAX, 0, u64::MAX] {
+            t += 10_000_000;
+            p.push_kinematics(&standing_kinematics(seq, t));
+            let out = p.process_plates(&plates(seq, t, 400.0, 400.0));
+            assert_eq!(out.frame.seq, seq);
+        }
+        let c = p.counters();
+        assert_eq!(c.gaps, u64::MAX);
+        assert_eq!(c.kinematics_gaps, u64::MAX);
     }
 
     #[test]
