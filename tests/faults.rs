@@ -114,37 +114,14 @@ impl XorShift {
     }
 }
 
-/// Files in /dev/shm that belong to `d`'s prefix and should be gone once every process of
-/// the domain has stopped. iceoryx2 keeps one segment per prefix on purpose: the global
-/// node counter (`…_node.<version>.global_mgmt`, 16 bytes, created without ownership), which
-/// `Domain`'s drop removes; it is not a leak of any genu process.
-fn leftover_shm(d: &Domain) -> Vec<String> {
-    let file_prefix = format!("{}_", d.prefix);
-    std::fs::read_dir("/dev/shm")
-        .unwrap()
-        .flatten()
-        .map(|e| e.file_name().to_string_lossy().into_owned())
-        .filter(|n| n.starts_with(&file_prefix) && !n.ends_with(".global_mgmt"))
-        .collect()
-}
-
-/// Asserts that nothing of `d` is left in /dev/shm (waits a moment for the last exits).
-/// A stand-in for the `Domain::assert_clean()` being added to tests/util on another branch.
+/// Asserts that nothing of `d` is left in /dev/shm or /tmp/iceoryx2 ([`Domain::assert_clean`]),
+/// giving the last exits a moment.
 fn assert_no_shm_left(d: &Domain) {
     let deadline = Instant::now() + Duration::from_secs(5);
-    loop {
-        let left = leftover_shm(d);
-        if left.is_empty() {
-            return;
-        }
-        assert!(
-            Instant::now() < deadline,
-            "{} files of prefix {} left in /dev/shm: {left:?}",
-            left.len(),
-            d.prefix
-        );
+    while !d.leftovers().is_empty() && Instant::now() < deadline {
         std::thread::sleep(Duration::from_millis(100));
     }
+    d.assert_clean();
 }
 
 /// The iceoryx2 node directories (`/tmp/iceoryx2/nodes/<id>`) of process `pid` in `d`.
@@ -815,12 +792,12 @@ const BAD_INPUTS: &[BadInput] = &[
 
 // Short names for the table.
 use flags::{
-    POSE_IMPLAUSIBLE as IMPLAUSIBLE, STREAM_OUTLIER as OUTLIER, STREAM_RESTART as RESTART,
-};
-use flags::{
     COP_OUTSIDE, DUPLICATE_SEQ as DUPLICATE, FORCE_RANGE, NON_FINITE,
     NON_MONOTONIC_TIME as NON_MONOTONIC, PLATE_FLAGGED, SEGMENT_INVALID, SEQ_GAP,
     STALE_KINEMATICS as STALE,
+};
+use flags::{
+    POSE_IMPLAUSIBLE as IMPLAUSIBLE, STREAM_OUTLIER as OUTLIER, STREAM_RESTART as RESTART,
 };
 const REJ: &str = "rejected";
 const OUT: &str = "outliers";

@@ -78,21 +78,16 @@ fn every_input_seq_yields_exactly_one_output_frame() {
     assert_eq!(status["gaps"].as_u64(), Some(0), "{status}");
     assert_eq!(status["hot_loop_allocations"].as_u64(), Some(0), "{status}");
     assert_eq!(status["fallbacks"].as_u64(), Some(0), "{status}");
-    // SIGTERM is a clean stop.
-    let out = genud.terminate(Duration::from_secs(20));
-    assert!(
-        out.status.success(),
-        "genud exit: {:?} {}",
-        out.status,
-        String::from_utf8_lossy(&out.stderr)
-    );
+    // SIGTERM is a clean stop, and the last process of the prefix leaves nothing behind.
+    genud.stop();
+    d.assert_clean();
 }
 
 #[test]
 fn step_event_count_equals_the_generated_stance_count() {
     let d = Domain::new("steps");
     let tmp = TempDir::new("steps");
-    let _genud = start_genud(&d, &[]);
+    let genud = start_genud(&d, &[]);
     let (_, _, steps) = run_synthetic(&d, &tmp, &["--steps", "12", "--seed", "5"]);
     assert_eq!(steps.rows.len(), 12, "{:?}", steps.rows);
     let legs: Vec<&str> = steps.rows.iter().map(|r| r[0].as_str()).collect();
@@ -102,6 +97,8 @@ fn step_event_count_equals_the_generated_stance_count() {
     for p in steps.f64s("peak1_medial_n") {
         assert!((500.0..3000.0).contains(&p), "{p}");
     }
+    genud.stop();
+    d.assert_clean();
 }
 
 #[test]
@@ -109,12 +106,14 @@ fn medial_thrust_lowers_the_first_peak_medial_force() {
     let mean_peak = |thrust: bool| {
         let d = Domain::new(if thrust { "thrust" } else { "normal" });
         let tmp = TempDir::new("thrust");
-        let _genud = start_genud(&d, &[]);
+        let genud = start_genud(&d, &[]);
         let mut args = vec!["--steps", "10", "--seed", "9"];
         if thrust {
             args.push("--medial-thrust");
         }
         let (_, _, steps) = run_synthetic(&d, &tmp, &args);
+        genud.stop();
+        d.assert_clean();
         assert_eq!(steps.rows.len(), 10);
         let p = steps.f64s("peak1_medial_n");
         let kam = steps.f64s("peak_kam_nm");
@@ -200,6 +199,10 @@ fn killed_publisher_is_picked_up_again_after_restart() {
     assert_no_step_spans_a_discontinuity(&steps);
     assert_eq!(after["gaps"].as_u64(), Some(0));
     assert_eq!(after["discontinuities"].as_u64(), Some(2), "{after}");
+    // The killed replay's files went with a dead-node cleanup (genud's housekeeping or the
+    // second replay's node creation); the clean exits took the rest.
+    genud.stop();
+    d.assert_clean();
 }
 
 /// Every step is one stance of the synthetic gait (≤ 0.8 s) unless it is flagged
@@ -224,7 +227,7 @@ fn back_to_back_replays_never_join_two_stances() {
     // the send times, not the stamps): a restart of both streams while a stance is open.
     let d = Domain::new("backtoback");
     let tmp = TempDir::new("backtoback");
-    let _genud = start_genud(&d, &[]);
+    let genud = start_genud(&d, &[]);
     let frames = tmp.path("frames.csv");
     let steps = tmp.path("steps.csv");
     let recorder = start_recorder(&d, &frames, &steps, "3");
@@ -253,13 +256,15 @@ fn back_to_back_replays_never_join_two_stances() {
         Some(interrupted as u64),
         "{status}"
     );
+    genud.stop();
+    d.assert_clean();
 }
 
 #[test]
 fn a_sleeping_subscriber_does_not_slow_genud() {
     let d = Domain::new("sleeper");
-    let _genud = start_genud(&d, &[]);
-    let _replay = d.genu(&["replay", "--synthetic", "--seed", "4"]);
+    let genud = start_genud(&d, &[]);
+    let replay = d.genu(&["replay", "--synthetic", "--seed", "4"]);
     d.status_until(Duration::from_secs(20), |s| {
         s["frames_in"].as_u64() > Some(2000)
     });
@@ -290,6 +295,11 @@ fn a_sleeping_subscriber_does_not_slow_genud() {
         "{solved} warm-solved legs in the sleeper's queue"
     );
     drop(sleeper);
+    // This test process is a node of the domain too; it leaves before the others.
+    drop(session);
+    replay.stop();
+    genud.stop();
+    d.assert_clean();
 
     let in_delta = after["frames_in"].as_u64().unwrap() - before["frames_in"].as_u64().unwrap();
     let out_delta = after["frames_out"].as_u64().unwrap() - before["frames_out"].as_u64().unwrap();
@@ -305,6 +315,23 @@ fn a_sleeping_subscriber_does_not_slow_genud() {
         within_noise(alone, with_sleeper),
         "p99 alone {alone} ns, with a sleeping subscriber {with_sleeper} ns"
     );
+}
+
+#[test]
+fn logs_to_a_pipe_are_plain_text() {
+    let d = Domain::new("plainlog");
+    // At info genud logs its start-up lines; the status round trip proves it is running.
+    let genud = d.genud_logging("info", &[]);
+    d.status_until(Duration::from_secs(20), |_| true);
+    std::thread::sleep(Duration::from_secs(1));
+    let out = genud.stop();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("genud running"), "{err}");
+    assert!(
+        !err.contains("\x1b["),
+        "colour codes in redirected stderr: {err:?}"
+    );
+    d.assert_clean();
 }
 
 #[test]
@@ -336,16 +363,7 @@ fn bad_config_fails_before_any_port_opens_and_names_key_and_line() {
         "{err}"
     );
     // Nothing of the domain was created.
-    let shm: Vec<_> = std::fs::read_dir("/dev/shm")
-        .unwrap()
-        .flatten()
-        .filter(|e| {
-            e.file_name()
-                .to_string_lossy()
-                .starts_with(&format!("{}_", d.prefix))
-        })
-        .collect();
-    assert!(shm.is_empty());
+    d.assert_clean();
 }
 
 #[test]
@@ -396,14 +414,14 @@ fn clients_pick_up_a_restarted_daemon_by_themselves() {
     std::thread::sleep(Duration::from_millis(500));
     let rows_before = Csv::read(&frames).rows.len();
 
-    let _second = d.genud(&[]);
+    let second = d.genud(&[]);
     let second_started = Instant::now();
     // A report younger than the second daemon can only come from it.
     d.status_until(Duration::from_secs(20), |s| {
         let young = s["uptime_ns"].as_u64().unwrap() < second_started.elapsed().as_nanos() as u64;
         young && s["frames_out"].as_u64() > Some(1000)
     });
-    replay.signal(libc::SIGTERM);
+    replay.stop();
     let rec = recorder.wait_output(LONG);
     assert!(
         rec.status.success(),
@@ -420,6 +438,9 @@ fn clients_pick_up_a_restarted_daemon_by_themselves() {
     // The replay never stopped, so its seqs run on; the recorder sees the downtime as a gap.
     let seqs: Vec<u64> = csv.u64s("seq").into_iter().step_by(2).collect();
     assert!(seqs.windows(2).all(|w| w[1] > w[0]));
+    // The killed daemon's files went when the second one's node was created.
+    second.stop();
+    d.assert_clean();
 }
 
 #[test]
@@ -435,7 +456,7 @@ fn a_replayed_recording_gives_the_same_steps_live_as_offline() {
         "[subject]\nmass_kg = 62.6\nheight_m = 1.78\n[plates]\nmapping = \"auto\"\n[solver]\nbudget_us = 1000000\n",
     )
     .unwrap();
-    let _genud = start_genud(&d, &["--config", config.to_str().unwrap()]);
+    let genud = start_genud(&d, &["--config", config.to_str().unwrap()]);
     let frames = tmp.path("frames.csv");
     let steps = tmp.path("steps.csv");
     let recorder = start_recorder(&d, &frames, &steps, "2");
@@ -447,6 +468,8 @@ fn a_replayed_recording_gives_the_same_steps_live_as_offline() {
     );
     let sent = plates_sent(&out.stderr);
     assert!(recorder.wait_output(LONG).status.success());
+    genud.stop();
+    d.assert_clean();
 
     let offline = tmp.path("offline");
     // analyze touches no IPC, so it takes no --prefix.
