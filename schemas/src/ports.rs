@@ -177,6 +177,11 @@ impl Session {
 /// helper's stated contract (no other process in the domain), it runs only when iceoryx2 lists
 /// no node of the domain but this one: none alive, dead (the dropped node has already cleaned
 /// those it could), inaccessible or undefined. A failed listing keeps the file.
+///
+/// The removal goes through that helper (`iceoryx2::testing::remove_global_mgmt_segment`), so
+/// the name stays iceoryx2's own. It is not a stable API: an iceoryx2 upgrade that drops it
+/// fails the build here, and one that renames the file fails the end-to-end tests'
+/// `Domain::assert_clean`.
 struct LastOneOut {
     config: Config,
     own_id: UniqueNodeId,
