@@ -160,6 +160,7 @@ impl StreamCourse {
             };
         }
         if let Step::Beyond { seq_step, dt_ns } = step
+            && self.period_ns.is_some()
             && self.coherent(seq_step, dt_ns)
         {
             // Frames really were lost (seq and time agree on how many), just too many to
@@ -243,7 +244,7 @@ impl StreamCourse {
     }
 
     /// True when `dt_ns` is what `seq_step` frames take at the learned period (always true
-    /// before a period is known).
+    /// before a period is known; a step beyond the limits is then never taken as coherent).
     fn coherent(&self, seq_step: u64, dt_ns: u64) -> bool {
         let Some(period) = self.period_ns else {
             return true;

@@ -259,6 +259,23 @@ fn bad_input_is_flagged_counted_and_never_fatal() {
 }
 
 #[test]
+fn seq_jumps_near_u64_max_count_no_gaps() {
+    // fuzz/seeds/plate_frame/regression-5775bce9979f: two jumps of almost 2⁶⁴ once overflowed
+    // the gap counters. Off the course from the second frame on, they are outliers now.
+    let mut p = Pipeline::new(&fixed_config()).unwrap();
+    let mut t = 0;
+    for seq in [0, u64::MAX, 0, u64::MAX] {
+        t += 10_000_000;
+        p.push_kinematics(&standing_kinematics(seq, t));
+        let out = p.process_plates(&plates(seq, t, 400.0, 400.0));
+        assert_eq!(out.frame.seq, seq);
+    }
+    let c = p.counters();
+    assert_eq!((c.gaps, c.kinematics_gaps), (0, 0), "{c:?}");
+    assert_eq!(c.outliers, 6, "{c:?}");
+}
+
+#[test]
 fn lone_wild_frames_never_poison_the_stream() {
     let mut w = Walk::new();
     w.walk_ms(3_000);
