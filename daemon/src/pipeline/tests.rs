@@ -259,7 +259,7 @@ fn bad_input_is_flagged_counted_and_never_fatal() {
 }
 
 #[test]
-fn seq_jumps_near_u64_max_count_no_gaps() {
+fn regression_seq_jumps_near_u64_max_count_no_gaps() {
     // fuzz/seeds/plate_frame/regression-5775bce9979f: two jumps of almost 2⁶⁴ once overflowed
     // the gap counters. Off the course from the second frame on, they are outliers now.
     let mut p = Pipeline::new(&fixed_config()).unwrap();
