@@ -27,7 +27,7 @@ use genu_schemas::{ForcePlateFrame, KinematicsFrame, Segment, flags};
 
 use util::craft::{Crafter, PLATE_PERIOD_NS, PLATES_PER_POSE, Tap, TapLog, WalkInPlace};
 use util::{Csv, Domain, Proc, TempDir, p99_of_three_windows, plates_sent, start_genud};
-use util::{start_recorder, within_noise};
+use util::{record_in, start_recorder, within_noise};
 
 const LONG: Duration = Duration::from_secs(120);
 
@@ -369,9 +369,7 @@ fn clients_outlive_a_killed_daemon_and_the_new_one_cleans_up_after_it() {
     let d = Domain::new("genudkill");
     let tmp = TempDir::new("genudkill");
     let mut genud = start_genud(&d, &[]);
-    let frames = tmp.path("frames.csv");
-    let steps = tmp.path("steps.csv");
-    let mut recorder = start_recorder(&d, &frames, &steps, "3600");
+    let (mut recorder, frames, _steps) = record_in(&d, &tmp, "3600");
     let mut feedback = d.genu(&["feedback", "--plain", "--baseline-steps", "2"]);
     let feedback_lines = timed_lines(&mut feedback);
     let mut replay = d.genu(&["replay", "--synthetic", "--seed", "6"]);
@@ -1406,9 +1404,7 @@ fn bad_input_is_flagged_counted_and_never_fatal() {
     let d = Domain::new("badinput");
     let tmp = TempDir::new("badinput");
     let mut genud = start_genud(&d, &[]);
-    let frames = tmp.path("frames.csv");
-    let steps = tmp.path("steps.csv");
-    let recorder = start_recorder(&d, &frames, &steps, "3600");
+    let (recorder, frames, steps) = record_in(&d, &tmp, "3600");
     let mut stream = Stream::new(&d.prefix);
     let mut runs = Vec::new();
     let mut statuses = vec![(d.status(), true)];
@@ -1547,9 +1543,7 @@ fn an_unpaced_burst_of_100k_plate_frames_is_accounted_for() {
     let d = Domain::new("burst");
     let tmp = TempDir::new("burst");
     let genud = start_genud(&d, &[]);
-    let frames = tmp.path("frames.csv");
-    let steps = tmp.path("steps.csv");
-    let recorder = start_recorder(&d, &frames, &steps, "3600");
+    let (recorder, frames, _steps) = record_in(&d, &tmp, "3600");
     let mut stream = Stream::new(&d.prefix);
     // Walking first, so the burst lands on a warm pipeline.
     stream.repace();

@@ -13,17 +13,14 @@ use genu_schemas::ports::Session;
 use genu_schemas::{KneeLoadFrame, flags};
 
 use util::{
-    Csv, Domain, TempDir, p99_of_three_windows, plates_sent, start_genud, start_recorder,
-    within_noise,
+    Csv, Domain, TempDir, p99_of_three_windows, plates_sent, record_in, start_genud, within_noise,
 };
 
 const LONG: Duration = Duration::from_secs(120);
 
 /// One complete synthetic trial through genud: (plates sent, frames.csv, steps.csv).
 fn run_synthetic(d: &Domain, tmp: &TempDir, replay_args: &[&str]) -> (u64, Csv, Csv) {
-    let frames = tmp.path("frames.csv");
-    let steps = tmp.path("steps.csv");
-    let recorder = start_recorder(d, &frames, &steps, "2");
+    let (recorder, frames, steps) = record_in(d, tmp, "2");
     let mut args = vec!["replay", "--synthetic", "--speed", "4"];
     args.extend_from_slice(replay_args);
     let out = d.genu_output(&args, LONG);
@@ -141,9 +138,7 @@ fn killed_publisher_is_picked_up_again_after_restart() {
     let d = Domain::new("restart");
     let tmp = TempDir::new("restart");
     let mut genud = start_genud(&d, &[]);
-    let frames = tmp.path("frames.csv");
-    let steps = tmp.path("steps.csv");
-    let recorder = start_recorder(&d, &frames, &steps, "3");
+    let (recorder, frames, steps) = record_in(&d, &tmp, "3");
 
     let first = d.genu(&["replay", "--synthetic", "--seed", "1"]);
     let before = d.status_until(Duration::from_secs(20), |s| {
@@ -228,9 +223,7 @@ fn back_to_back_replays_never_join_two_stances() {
     let d = Domain::new("backtoback");
     let tmp = TempDir::new("backtoback");
     let genud = start_genud(&d, &[]);
-    let frames = tmp.path("frames.csv");
-    let steps = tmp.path("steps.csv");
-    let recorder = start_recorder(&d, &frames, &steps, "3");
+    let (recorder, _frames, steps) = record_in(&d, &tmp, "3");
     let replay = ["replay", "--synthetic", "--steps", "12", "--speed", "4"];
     for _ in 0..2 {
         let out = d.genu_output(&replay, LONG);
@@ -402,9 +395,7 @@ fn clients_pick_up_a_restarted_daemon_by_themselves() {
     let d = Domain::new("daemonrestart");
     let tmp = TempDir::new("daemonrestart");
     let first = start_genud(&d, &[]);
-    let frames = tmp.path("frames.csv");
-    let steps = tmp.path("steps.csv");
-    let recorder = start_recorder(&d, &frames, &steps, "4");
+    let (recorder, frames, _steps) = record_in(&d, &tmp, "4");
     let replay = d.genu(&["replay", "--synthetic", "--seed", "6"]);
     d.status_until(Duration::from_secs(20), |s| {
         s["frames_out"].as_u64() > Some(1000)
@@ -457,9 +448,7 @@ fn a_replayed_recording_gives_the_same_steps_live_as_offline() {
     )
     .unwrap();
     let genud = start_genud(&d, &["--config", config.to_str().unwrap()]);
-    let frames = tmp.path("frames.csv");
-    let steps = tmp.path("steps.csv");
-    let recorder = start_recorder(&d, &frames, &steps, "2");
+    let (recorder, frames, steps) = record_in(&d, &tmp, "2");
     let out = d.genu_output(&["replay", trial.to_str().unwrap(), "--speed", "4"], LONG);
     assert!(
         out.status.success(),

@@ -448,6 +448,14 @@ pub fn start_genud(d: &Domain, extra: &[&str]) -> Proc {
 }
 
 /// Starts a recorder and waits until its CSV header is on disk (it is subscribed by then).
+/// Starts a recorder writing `frames.csv` and `steps.csv` in `tmp`: (recorder, frames, steps).
+pub fn record_in(d: &Domain, tmp: &TempDir, idle_s: &str) -> (Proc, PathBuf, PathBuf) {
+    let frames = tmp.path("frames.csv");
+    let steps = tmp.path("steps.csv");
+    let recorder = start_recorder(d, &frames, &steps, idle_s);
+    (recorder, frames, steps)
+}
+
 pub fn start_recorder(d: &Domain, frames: &Path, steps: &Path, idle_s: &str) -> Proc {
     let r = d.genu(&[
         "record",
