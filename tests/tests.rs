@@ -510,3 +510,74 @@ fn a_replayed_recording_gives_the_same_steps_live_as_offline() {
         assert!((dur(a, &live) - dur(b, &off)).abs() < 2e-6);
     }
 }
+
+#[test]
+fn feedback_puts_thrust_steps_on_target_and_normal_steps_off_it() {
+    // 20 normal steps per leg, then 20 with a medial thrust; baseline from the first 10 clean
+    // steps of each leg, target 15 % below it.
+    let d = Domain::new("feedback");
+    let tmp = TempDir::new("feedback");
+    let subject = tmp.path("subject.toml");
+    let genud = start_genud(&d, &[]);
+    let feedback = d.genu(&[
+        "feedback",
+        "--plain",
+        "--baseline-steps",
+        "10",
+        "--target",
+        "-15",
+        "--subject",
+        subject.to_str().unwrap(),
+    ]);
+    // The display subscribes at once; give it a moment before the first step.
+    std::thread::sleep(Duration::from_millis(1500));
+    for thrust in [false, true] {
+        let mut args = vec!["replay", "--synthetic", "--steps", "40", "--speed", "4"];
+        if thrust {
+            args.push("--medial-thrust");
+        }
+        assert!(d.genu_output(&args, LONG).status.success());
+    }
+    std::thread::sleep(Duration::from_millis(1000));
+    let out = feedback.stop();
+    let text = String::from_utf8_lossy(&out.stdout);
+    // "right #12    1712.3 N   93.1 % of baseline 1839.0   -6.9 %  off target  0/3 on target"
+    let scored = |thrust: bool| -> (usize, usize) {
+        let verdicts: Vec<bool> = text
+            .lines()
+            .filter(|l| l.contains("% of baseline"))
+            .filter(|l| {
+                let index: u64 = l
+                    .split('#')
+                    .nth(1)
+                    .and_then(|r| r.split_whitespace().next())
+                    .and_then(|n| n.parse().ok())
+                    .unwrap();
+                (index >= 20) == thrust
+            })
+            .map(|l| l.contains(" on target "))
+            .collect();
+        (verdicts.iter().filter(|v| **v).count(), verdicts.len())
+    };
+    let (normal_on, normal) = scored(false);
+    let (thrust_on, thrust) = scored(true);
+    assert!(normal >= 16 && thrust >= 30, "{text}");
+    assert!(
+        normal_on * 10 <= normal,
+        "normal steps on target: {normal_on}/{normal}\n{text}"
+    );
+    assert!(
+        thrust_on * 2 > thrust,
+        "thrust steps on target: {thrust_on}/{thrust}\n{text}"
+    );
+    // The stance open when the first replay ended was interrupted and never scored.
+    assert!(text.contains("step not scored (interrupted)"), "{text}");
+    // The baseline went to the subject file, and a new session starts from it.
+    let saved = genu_client::feedback::SubjectFile::load(&subject).unwrap();
+    for leg in saved.baseline {
+        let b = leg.get(genu_client::feedback::Metric::FirstPeak).unwrap();
+        assert_eq!(b.steps, 10);
+    }
+    genud.stop();
+    d.assert_clean();
+}

@@ -169,6 +169,7 @@ pub enum MetricArg {
     SecondPeak,
     Impulse,
     Kam,
+    FirstPeakTotal,
 }
 
 #[derive(Debug, Args)]
@@ -179,12 +180,17 @@ pub struct FeedbackArgs {
     /// The per-step number to feed back.
     #[arg(long, value_enum, default_value_t = MetricArg::FirstPeak)]
     pub metric: MetricArg,
-    /// Steps per leg that form the baseline.
+    /// Clean steps per leg that form the baseline.
     #[arg(long, value_name = "N", default_value_t = 10)]
     pub baseline_steps: usize,
-    /// Target reduction against baseline, %.
-    #[arg(long, value_name = "PCT", default_value_t = 10.0)]
+    /// Target as a signed change against baseline, %: -15 asks for 15 % below baseline
+    /// (a step is on target when its change reaches it).
+    #[arg(long, value_name = "PCT", default_value_t = -10.0, allow_negative_numbers = true)]
     pub target: f64,
+    /// Subject file (TOML): its baselines are used when it exists; a baseline captured in
+    /// this session is written to it.
+    #[arg(long, value_name = "FILE")]
+    pub subject: Option<std::path::PathBuf>,
     /// Stop after this many seconds (default: until Ctrl-C).
     #[arg(long, value_name = "S")]
     pub seconds: Option<f64>,

@@ -12,7 +12,7 @@ use genu_schemas::{KneeLoadFrame, Leg, StepEvent};
 pub const FRAME_COLUMNS: &str = "t_s,leg,stance,medial_n,lateral_n,total_n,medial_ext_n,ml_ratio_n,constant_split_n,envelope_min_n,envelope_max_n,kam_nm,kfm_nm,flexion_deg,quality,seq";
 
 /// `steps.csv` columns (DESIGN §9).
-pub const STEP_COLUMNS: &str = "leg,step,t_heel_strike_s,t_toe_off_s,peak1_medial_n,t_peak1_s,peak2_medial_n,t_peak2_s,peak_kam_nm,peak_kfm_nm,medial_impulse_ns,quality";
+pub const STEP_COLUMNS: &str = "leg,step,t_heel_strike_s,t_toe_off_s,peak1_medial_n,t_peak1_s,peak2_medial_n,t_peak2_s,peak_kam_nm,peak_kfm_nm,medial_impulse_ns,peak1_total_n,quality";
 
 /// Writes `# key: value` header lines. Readers skip lines starting with `#`.
 pub fn write_header(out: &mut impl Write, entries: &[(&str, String)]) -> io::Result<()> {
@@ -63,7 +63,7 @@ pub fn write_step(
     let leg = Leg::from_index(s.leg).map_or("unknown", Leg::name);
     writeln!(
         out,
-        "{leg},{},{:.6},{:.6},{:.3},{:.6},{:.3},{:.6},{:.4},{:.4},{:.4},{}",
+        "{leg},{},{:.6},{:.6},{:.3},{:.6},{:.3},{:.6},{:.4},{:.4},{:.4},{:.3},{}",
         s.step_index,
         time_s(s.t_heel_strike_ns),
         time_s(s.t_toe_off_ns),
@@ -74,6 +74,7 @@ pub fn write_step(
         s.peak_kam_nm,
         s.peak_kfm_nm,
         s.medial_impulse_ns,
+        s.peak1_total_n,
         s.quality,
     )
 }

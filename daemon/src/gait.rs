@@ -101,6 +101,7 @@ impl StanceDetector {
 struct TraceSample {
     t_ns: u64,
     medial_n: f64,
+    total_n: f64,
 }
 
 /// Samples kept per stance before decimation. At 2 kHz this holds a 1 s stance exactly;
@@ -136,6 +137,8 @@ pub struct StanceSample {
     pub t_ns: u64,
     /// Medial contact force, N.
     pub medial_n: f64,
+    /// Total contact force, N.
+    pub total_n: f64,
     /// KAM, N·m.
     pub kam_nm: f64,
     /// KFM, N·m.
@@ -213,6 +216,7 @@ impl StepAccumulator {
         let sample = TraceSample {
             t_ns: s.t_ns,
             medial_n: s.medial_n,
+            total_n: s.total_n,
         };
         if let Some(prev) = self.last {
             // Trapezoid rule over consecutive usable frames.
@@ -277,12 +281,17 @@ impl StepAccumulator {
         let mut p1 = TraceSample {
             t_ns: 0,
             medial_n: f64::NEG_INFINITY,
+            total_n: f64::NEG_INFINITY,
         };
         let mut p2 = p1;
+        let mut p1_total_n = f64::NEG_INFINITY;
         for s in &self.trace[..self.len] {
             let best = if s.t_ns < mid { &mut p1 } else { &mut p2 };
             if s.medial_n > best.medial_n {
                 *best = *s;
+            }
+            if s.t_ns < mid {
+                p1_total_n = p1_total_n.max(s.total_n);
             }
         }
         let mut quality = self.quality | step_quality;
@@ -303,6 +312,7 @@ impl StepAccumulator {
             peak_kam_nm: finite_or_zero(self.peak_kam_nm),
             peak_kfm_nm: finite_or_zero(self.peak_kfm_nm),
             medial_impulse_ns: self.impulse_ns,
+            peak1_total_n: finite_or_zero(p1_total_n),
             frames: self.frames,
             reserved: 0,
         };
@@ -311,8 +321,12 @@ impl StepAccumulator {
     }
 }
 
+/// The pair's sample with the larger medial force (its time is the medial peak's), carrying
+/// the pair's larger total force, so decimation keeps both peaks' values exact.
 fn larger(a: TraceSample, b: TraceSample) -> TraceSample {
-    if b.medial_n > a.medial_n { b } else { a }
+    let mut kept = if b.medial_n > a.medial_n { b } else { a };
+    kept.total_n = a.total_n.max(b.total_n);
+    kept
 }
 
 #[cfg(test)]
@@ -369,6 +383,7 @@ mod tests {
                 acc.add(StanceSample {
                     t_ns,
                     medial_n: f * 0.6,
+                    total_n: f,
                     kam_nm: f * 0.04,
                     kfm_nm: 0.0,
                     quality: 0,
@@ -399,6 +414,8 @@ mod tests {
             let peak = 0.6 * 800.0 * hump;
             assert!((s.peak1_medial_n - peak).abs() < 8.0, "{s:?}");
             assert!((s.peak2_medial_n - peak).abs() < 8.0);
+            // Total force here is the vertical force itself.
+            assert!((s.peak1_total_n - 800.0 * hump).abs() < 13.0, "{s:?}");
             let t1 = (s.t_peak1_ns - s.t_heel_strike_ns) as f64 * 1e-9 / 0.65;
             assert!(t1 < 0.5 && t1 > 0.1, "{t1}");
             assert_eq!(s.quality, 0);
@@ -419,6 +436,7 @@ mod tests {
             acc.add(StanceSample {
                 t_ns: i * 1_000_000,
                 medial_n: medial,
+                total_n: 0.0,
                 kam_nm: 0.0,
                 kfm_nm: 0.0,
                 quality: q,
@@ -444,6 +462,7 @@ mod tests {
             acc.add(StanceSample {
                 t_ns: i * 1_000_000,
                 medial_n: i as f64,
+                total_n: 0.0,
                 kam_nm: 0.0,
                 kfm_nm: 0.0,
                 quality: q,
@@ -464,6 +483,7 @@ mod tests {
             acc.add(StanceSample {
                 t_ns: i * 100_000,
                 medial_n: if i == n / 5 { 999.0 } else { medial },
+                total_n: 0.0,
                 kam_nm: 0.0,
                 kfm_nm: 0.0,
                 quality: 0,
@@ -493,6 +513,7 @@ mod tests {
             acc.add(StanceSample {
                 t_ns: 1_000_000_000 + i * 1_000_000,
                 medial_n: 1000.0 + i as f64,
+                total_n: 0.0,
                 kam_nm: 30.0,
                 kfm_nm: 10.0,
                 quality: 0,

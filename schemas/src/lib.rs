@@ -279,7 +279,7 @@ pub struct KneeLoadFrame {
 /// A completed stance, emitted at toe-off.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("genu::StepEvent/v1")]
+#[type_name("genu::StepEvent/v2")]
 pub struct StepEvent {
     /// [`Leg`] as u32: 0 right, 1 left.
     pub leg: u32,
@@ -305,6 +305,8 @@ pub struct StepEvent {
     pub peak_kfm_nm: f64,
     /// ∫ medial force dt over stance, N·s.
     pub medial_impulse_ns: f64,
+    /// First peak of total tibiofemoral contact force (0–50 % of stance), N.
+    pub peak1_total_n: f64,
     /// Frames in the stance that entered the peaks (not stale).
     pub frames: u32,
     /// Reserved, zero.
@@ -390,7 +392,7 @@ const _: () = {
     assert!(size_of::<AlternativeEstimates>() == 32);
     assert!(size_of::<LegLoad>() == 72 + 32 + 80 + 8 + 8 + 16);
     assert!(size_of::<KneeLoadFrame>() == 40 + 2 * size_of::<LegLoad>());
-    assert!(size_of::<StepEvent>() == 96);
+    assert!(size_of::<StepEvent>() == 104);
     assert!(size_of::<DaemonStatus>() == 8 * 25 + 8 + 8 + 16);
     assert!(align_of::<ForcePlateFrame>() == 8);
     assert!(align_of::<KinematicsFrame>() == 8);

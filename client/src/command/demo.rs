@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
 
-use genu_client::feedback::{Feedback, FeedbackState, Metric};
+use genu_client::feedback::{FeedbackState, Metric, Verdict};
 use genu_client::recording::Recording;
 use genu_client::replay::{self, Looped, ReplayPorts, TrialSample};
 use genu_client::synthetic::{SyntheticConfig, SyntheticGait};
@@ -196,7 +196,7 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
         })
     };
 
-    let mut feedback = FeedbackState::new(Metric::FirstPeak, 4, 10.0);
+    let mut feedback = FeedbackState::new(Metric::FirstPeak, 4, -10.0);
     let started = Instant::now();
     let deadline = started + Duration::from_secs_f64(args.seconds);
     while Instant::now() < deadline && !session.interrupted() && !replayer.is_finished() {
@@ -234,10 +234,11 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
 
 fn print_step(s: &StepEvent, feedback: &mut FeedbackState, bw: f64, bw_ht: f64) {
     let leg = Leg::from_index(s.leg).map_or("?", Leg::name);
-    let versus = match feedback.on_step(s) {
-        Some(Feedback::Scored { change_pct, .. }) => format!("{change_pct:+5.1} % vs baseline"),
-        Some(Feedback::Calibrating { done, needed, .. }) => format!("baseline {done}/{needed}"),
-        _ => "not scored".to_string(),
+    let versus = match feedback.on_step(s).map(|f| f.verdict) {
+        Some(Verdict::Scored { change_pct, .. }) => format!("{change_pct:+5.1} % vs baseline"),
+        Some(Verdict::Calibrating { done, needed }) => format!("baseline {done}/{needed}"),
+        Some(Verdict::Excluded(reason)) => format!("not scored ({})", reason.name()),
+        None => "not scored".to_string(),
     };
     println!(
         "{leg:>5} step {:3}  medial peak1 {:6.0} N ({:.2} BW)  peak2 {:6.0} N  KAM {:5.1} N·m ({:.2} %BW·Ht)  {versus}  [{}]",

@@ -51,6 +51,7 @@ impl Pipeline {
                 state.steps.add(StanceSample {
                     t_ns,
                     medial_n: out.medial_n,
+                    total_n: out.total_n,
                     kam_nm: out.kam_nm,
                     kfm_nm: out.kfm_nm,
                     quality: *quality,
