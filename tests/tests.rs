@@ -518,7 +518,11 @@ fn feedback_puts_thrust_steps_on_target_and_normal_steps_off_it() {
     let d = Domain::new("feedback");
     let tmp = TempDir::new("feedback");
     let subject = tmp.path("subject.toml");
-    let genud = start_genud(&d, &[]);
+    // A loaded test machine can overrun the 100 µs budget, and a step with a fallback solve
+    // is excluded: give the solver room, this test is about the scoring.
+    let config = tmp.path("genu.toml");
+    std::fs::write(&config, "[solver]\nbudget_us = 1000000\n").unwrap();
+    let genud = start_genud(&d, &["--config", config.to_str().unwrap()]);
     let feedback = d.genu(&[
         "feedback",
         "--plain",

@@ -4,7 +4,7 @@
 //! the per-stance accumulation of medial force, KAM and KFM into a [`StepEvent`] emitted at
 //! toe-off. A stance counts only when its heel strike was seen: a leg that is already loaded
 //! when genud starts (or after a gap) is ignored until its next swing. Fixed-capacity storage:
-//! nothing here allocates.
+//! nothing here allocates after construction.
 
 use genu_schemas::{Leg, StepEvent, flags};
 
@@ -117,7 +117,8 @@ pub struct StepAccumulator {
     min_stance_ns: u64,
     active: bool,
     t_heel_strike_ns: u64,
-    trace: [TraceSample; TRACE_CAPACITY],
+    /// `TRACE_CAPACITY` samples, allocated once in `new` (48 kB per leg, off the stack).
+    trace: Box<[TraceSample]>,
     len: usize,
     stride: u32,
     pending_pair: Option<TraceSample>,
@@ -156,7 +157,7 @@ impl StepAccumulator {
             min_stance_ns,
             active: false,
             t_heel_strike_ns: 0,
-            trace: [TraceSample::default(); TRACE_CAPACITY],
+            trace: vec![TraceSample::default(); TRACE_CAPACITY].into_boxed_slice(),
             len: 0,
             stride: 1,
             pending_pair: None,

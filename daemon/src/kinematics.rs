@@ -6,8 +6,8 @@
 //! stored; a restart of the stream empties the history and restarts the filters, so no pose
 //! of the old course is ever aligned with a plate frame of the new one. Segments that fail
 //! the plausibility checks (`validate::implausible_segments`) are treated as invalid.
-//! Nothing here allocates: the history is a `ringbuf` with static storage, owned by the hot
-//! thread.
+//! Nothing here allocates after construction: the history is a `ringbuf` with fixed storage,
+//! owned by the hot thread.
 
 use nalgebra::{Matrix3, Vector3};
 use ringbuf::traits::{Consumer, Observer, RingBuffer};
@@ -92,7 +92,9 @@ pub struct AlignedKinematics {
 
 /// Filtered kinematics history.
 pub struct KinematicsHistory {
-    ring: LocalRb<Array<KinematicsSample, HISTORY_CAPACITY>>,
+    /// Boxed (allocated once, here): at 176 kB it would make every move of a pipeline a deep
+    /// stack copy.
+    ring: Box<LocalRb<Array<KinematicsSample, HISTORY_CAPACITY>>>,
     filter: FilterBank<CHANNELS>,
     rate: RateEstimate,
     cutoff_hz: f64,
@@ -107,7 +109,7 @@ impl KinematicsHistory {
     pub fn new(cutoff_hz: f64, rate_hz: f64, course: CourseLimits, pose: PoseLimits) -> Self {
         let rate = RateEstimate::new(rate_hz, 100.0);
         KinematicsHistory {
-            ring: LocalRb::default(),
+            ring: Box::default(),
             filter: FilterBank::new(BiquadCoefficients::butterworth_lowpass(
                 cutoff_hz,
                 rate.designed_hz(),
