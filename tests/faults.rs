@@ -69,32 +69,6 @@ fn serial() -> MutexGuard<'static, ()> {
     SERIAL.lock().unwrap_or_else(|e| e.into_inner())
 }
 
-/// Names of quality bits, including the contract's new ones `flags::describe` does not know
-/// yet.
-fn bit_names(q: u32) -> String {
-    if q == 0 {
-        return "clean".into();
-    }
-    let extra = [
-        (STEP_INTERRUPTED, "step_interrupted"),
-        (STREAM_OUTLIER, "stream_outlier"),
-        (STREAM_RESTART, "stream_restart"),
-        (POSE_IMPLAUSIBLE, "pose_implausible"),
-    ];
-    let mut parts = Vec::new();
-    let mut known = 0;
-    for (bit, name) in flags::QUALITY_NAMES.iter().copied().chain(extra) {
-        known |= bit;
-        if q & bit != 0 {
-            parts.push(name.to_string());
-        }
-    }
-    if q & !known != 0 {
-        parts.push(format!("0x{:x}", q & !known));
-    }
-    parts.join("|")
-}
-
 /// xorshift64: the seeded randomness of the kill points (no crate for four numbers).
 struct XorShift(u64);
 
@@ -240,11 +214,12 @@ fn killed_publishers_are_recovered_from_within_100_ms() {
                 u64_field(&s, "rejected") > u64_field(&before, "rejected"),
                 "restart not counted: before {before} after {s}"
             );
-            // Once main's stream contract lands: a discontinuity and an outlier per restart.
+            // A discontinuity and an outlier per restart.
             for name in ["discontinuities", "outliers"] {
-                if let (Some(a), Some(b)) = (s[name].as_u64(), before[name].as_u64()) {
-                    assert!(a > b, "{name} {b} → {a}");
-                }
+                assert!(
+                    u64_field(&s, name) > u64_field(&before, name),
+                    "{name}: before {before} after {s}"
+                );
             }
         }
         before = s;
@@ -315,7 +290,7 @@ fn killed_publishers_are_recovered_from_within_100_ms() {
             .filter(|k| k.t_source_ns > t0 + 100_000_000)
             .map(|k| (k.seq, k.quality | k.legs[0].quality | k.legs[1].quality))
             .filter(|(_, q)| q & INPUT_BITS != 0)
-            .map(|(s, q)| (s, bit_names(q)))
+            .map(|(s, q)| (s, flags::describe(q)))
             .collect();
         assert!(
             dirty.is_empty(),
@@ -664,7 +639,7 @@ enum Corrupt {
 enum Count {
     Exactly(u64),
     AtLeast(u64),
-    /// Not fixed by the contract.
+    /// Not pinned down (it depends on delivery order).
     Any,
 }
 
@@ -682,8 +657,7 @@ struct BadInput {
     counts: &'static [(&'static str, Count)],
 }
 
-/// Status counters whose change every case pins down (`outliers`, `discontinuities` and
-/// `kinematics_rejected` are DaemonStatus/v2, from the contract).
+/// Status counters whose change every case pins down.
 const WATCHED: [&str; 5] = [
     "gaps",
     "rejected",
@@ -710,11 +684,10 @@ fn zero_pose() -> KinematicsFrame {
 
 const SHANK_R: usize = Segment::ShankRight as usize;
 
-/// The suite. Order matters only at the end: on a pipeline without the contract, the
-/// `u64::MAX` cases poison what follows them (a time stamp of u64::MAX makes every later
-/// frame of its stream "non-monotonic"; a seq of u64::MAX adds ~2^64 to `gaps`, which
-/// overflows with any gap before or after it and panics a debug genud), so they come last,
-/// the seq last of all.
+/// The suite. The `u64::MAX` cases come last, the seq last of all: before each stream had a
+/// course (`genu_daemon::course`) they poisoned what followed them (a time stamp of u64::MAX
+/// made every later frame "non-monotonic"; a seq of u64::MAX added ~2^64 to `gaps`, which
+/// overflowed and panicked a debug genud), and last they still cannot hide a regression.
 ///
 /// Stray frames are extra frames between two clean ones, so nothing is lost and `gaps` must
 /// not move; replaced frames (`Plate`, `Pose`) keep their slot and seq.
@@ -1245,7 +1218,7 @@ fn check_case(
         deltas.push((name, got));
         match (got, expected) {
             (_, Any) => {}
-            (None, _) => failures.push(format!("status has no `{name}` (DaemonStatus/v2)")),
+            (None, _) => failures.push(format!("status has no `{name}`")),
             (Some(g), Exactly(n)) if g != n => {
                 failures.push(format!("{name} changed by {g}, expected {n}"))
             }
@@ -1319,7 +1292,7 @@ fn check_case(
             bad_and &= o.quality;
             bad_or |= o.quality;
         } else if s.slot >= run.settle_slot && o.quality & INPUT_BITS != 0 {
-            dirty_late.push((s.slot, bit_names(o.quality & INPUT_BITS)));
+            dirty_late.push((s.slot, flags::describe(o.quality & INPUT_BITS)));
         }
     }
     let any_bad = run.plates.iter().any(|s| s.bad);
@@ -1329,19 +1302,19 @@ fn check_case(
     if case.bits != 0 && bad_and & case.bits != case.bits {
         failures.push(format!(
             "bad frames carry {} (all) / {} (some), expected {}",
-            bit_names(bad_and),
-            bit_names(bad_or),
-            bit_names(case.bits)
+            flags::describe(bad_and),
+            flags::describe(bad_or),
+            flags::describe(case.bits)
         ));
     }
     if case.bits == 0 && bad_or & INPUT_BITS != 0 {
         failures.push(format!(
             "should pass unflagged, carries {}",
-            bit_names(bad_or & INPUT_BITS)
+            flags::describe(bad_or & INPUT_BITS)
         ));
     }
     if case_or & case.once != case.once {
-        failures.push(format!("no frame carries {}", bit_names(case.once)));
+        failures.push(format!("no frame carries {}", flags::describe(case.once)));
     }
     if !dirty_late.is_empty() {
         failures.push(format!(
@@ -1365,9 +1338,9 @@ fn check_case(
     if case.step != 0 && !mine.iter().any(|s| s.quality & case.step == case.step) {
         failures.push(format!(
             "no step carries {}; steps: {:?}",
-            bit_names(case.step),
+            flags::describe(case.step),
             mine.iter()
-                .map(|s| bit_names(s.quality))
+                .map(|s| flags::describe(s.quality))
                 .collect::<Vec<_>>()
         ));
     }
@@ -1384,7 +1357,7 @@ fn check_case(
                         s.leg,
                         s.t_on - t_start,
                         s.t_off - t_start,
-                        bit_names(s.quality)
+                        flags::describe(s.quality)
                     ))
                     .collect::<Vec<_>>()
             ));
@@ -1487,20 +1460,21 @@ fn bad_input_is_flagged_counted_and_never_fatal() {
             .iter()
             .map(|(_, v)| v.map_or("–".into(), |v| v.to_string()))
             .collect();
-        // Until main's DaemonStatus/v2 lands, every case misses its three new counters; say
-        // so apart from real misses.
-        let v2_only = o.failures.iter().all(|f| f.contains("DaemonStatus/v2"));
-        let verdict = match (o.failures.is_empty(), v2_only) {
-            (true, _) => "PASS".to_string(),
-            (false, true) => "FAIL (only the missing DaemonStatus/v2 counters)".to_string(),
-            (false, false) => format!("FAIL: {}", o.failures.join("; ")),
+        let verdict = if o.failures.is_empty() {
+            "PASS".to_string()
+        } else {
+            format!("FAIL: {}", o.failures.join("; "))
         };
         eprintln!(
             "{:<44} {:<40} {:<40} {:<16} {verdict}",
             case.name,
-            bit_names(case.bits),
+            flags::describe(case.bits),
             if run.plates.iter().any(|s| s.bad) {
-                format!("{} (any: {})", bit_names(o.bad_and), bit_names(o.bad_or))
+                format!(
+                    "{} (any: {})",
+                    flags::describe(o.bad_and),
+                    flags::describe(o.bad_or)
+                )
             } else {
                 "-".into()
             },

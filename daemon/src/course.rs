@@ -105,6 +105,15 @@ pub struct StreamCourse {
     rejected_count: usize,
 }
 
+/// Whether a restart keeps the learned period.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum KeepPeriod {
+    /// The same course after lost frames: same rate.
+    Yes,
+    /// A new seq and time base: perhaps another rate.
+    No,
+}
+
 /// How `next` stands against `from`, by seq and time alone.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Step {
@@ -164,8 +173,10 @@ impl StreamCourse {
             && self.coherent(seq_step, dt_ns)
         {
             // Frames really were lost (seq and time agree on how many), just too many to
-            // bridge: a discontinuity, but the loss is real and counted.
-            return self.restart(next, seq_step - 1);
+            // bridge: a discontinuity, but the loss is real and counted, and the stream's
+            // rate is what it was.
+            let lost = (seq_step - 1).saturating_sub(self.rejected_within(reference, next));
+            return self.restart(next, lost, KeepPeriod::Yes);
         }
         if let Some(candidate) = self.candidate
             && matches!(self.step(candidate, next), Step::Within { .. })
@@ -173,7 +184,7 @@ impl StreamCourse {
             // Two frames agree with each other and not with the old course: the stream
             // restarted at the candidate. Nothing counts as lost: had the candidate followed
             // the old course coherently it would have continued it or restarted at once.
-            let check = self.restart(next, 0);
+            let check = self.restart(next, 0, KeepPeriod::No);
             self.learn_period_between(candidate, next);
             return check;
         }
@@ -210,13 +221,15 @@ impl StreamCourse {
         count as u64
     }
 
-    fn restart(&mut self, next: Mark, lost: u64) -> CourseCheck {
+    fn restart(&mut self, next: Mark, lost: u64, period: KeepPeriod) -> CourseCheck {
         self.reference = Some(next);
         self.candidate = None;
         self.rejected_count = 0;
-        // The new course may run at another rate: learn it afresh.
-        self.period_ns = None;
-        self.period_samples = 0;
+        if period == KeepPeriod::No {
+            // A new course may run at another rate: learn it afresh.
+            self.period_ns = None;
+            self.period_samples = 0;
+        }
         CourseCheck {
             course: Course::Restarts { lost },
             quality: flags::STREAM_RESTART | if lost > 0 { flags::SEQ_GAP } else { 0 },
@@ -384,6 +397,22 @@ mod tests {
         assert_eq!(gap.course, Course::Restarts { lost: 299 });
         assert_eq!(gap.quality, flags::STREAM_RESTART | flags::SEQ_GAP);
         clean(&mut c, 350, 350 * MS, 10);
+    }
+
+    #[test]
+    fn back_to_back_coherent_gaps_are_each_counted() {
+        // A burst that overflows a queue loses long runs of frames, one right after another.
+        let mut c = StreamCourse::new(LIMITS);
+        clean(&mut c, 0, 0, 50);
+        assert_eq!(
+            c.check(349, 349 * MS).course,
+            Course::Restarts { lost: 299 }
+        );
+        assert_eq!(
+            c.check(700, 700 * MS).course,
+            Course::Restarts { lost: 350 }
+        );
+        assert_eq!(c.check(701, 701 * MS).course, Course::Continues { lost: 0 });
     }
 
     #[test]
