@@ -25,6 +25,9 @@ pub enum Command {
     Record(RecordArgs),
     /// Per-step feedback against a baseline, for gait retraining.
     Feedback(FeedbackArgs),
+    /// Draw a session's steps.csv (and frames.csv) as one PNG: per-step metric against
+    /// baseline and target, stance-averaged medial force, and the summary.
+    Report(ReportArgs),
     /// Print genud's latest status.
     Status(StatusArgs),
     /// Run the pipeline offline on a recording: DIR/frames.csv, DIR/steps.csv, DIR/frames.sto.
@@ -197,6 +200,36 @@ pub struct FeedbackArgs {
     /// Domain prefix.
     #[arg(long, value_name = "P", default_value = DEFAULT_PREFIX)]
     pub prefix: String,
+}
+
+#[derive(Debug, Args)]
+pub struct ReportArgs {
+    /// The session's steps.csv (from `genu record --steps-out` or `genu analyze`).
+    #[arg(value_name = "STEPS.csv")]
+    pub steps: PathBuf,
+    /// The session's frames.csv: adds the stance-averaged medial force of the baseline
+    /// steps against the last 10 retrained steps.
+    #[arg(long, value_name = "FRAMES.csv")]
+    pub frames: Option<PathBuf>,
+    /// Subject file (TOML) whose baselines score the session; legs without one capture it
+    /// from the session's first clean steps. Only read.
+    #[arg(long, value_name = "FILE")]
+    pub subject: Option<PathBuf>,
+    /// Output PNG.
+    #[arg(long, value_name = "report.png")]
+    pub out: PathBuf,
+    /// Image size, px.
+    #[arg(long, value_name = "WxH", default_value = "1600x1200", value_parser = genu_client::report::parse_size)]
+    pub size: (u32, u32),
+    /// The per-step number to plot and score.
+    #[arg(long, value_enum, default_value_t = MetricArg::FirstPeak)]
+    pub metric: MetricArg,
+    /// Clean steps per leg that form the baseline.
+    #[arg(long, value_name = "N", default_value_t = 10)]
+    pub baseline_steps: usize,
+    /// Target as a signed change against baseline, %: -15 asks for 15 % below baseline.
+    #[arg(long, value_name = "PCT", default_value_t = -10.0, allow_negative_numbers = true)]
+    pub target: f64,
 }
 
 #[derive(Debug, Args)]

@@ -1,7 +1,7 @@
 //! genu-client: everything a genu client needs besides the daemon itself (the ports are
 //! `genu_schemas::ports`, shared with genud): trial replay ([`replay`]), the synthetic gait generator ([`synthetic`]), the
-//! CSV formats ([`csv`]) and per-step feedback logic ([`feedback`]). The `genu` binary is
-//! a thin shell over these modules.
+//! CSV formats ([`csv`]), per-step feedback logic ([`feedback`]) and the session report
+//! ([`report`]). The `genu` binary is a thin shell over these modules.
 
 pub mod analysis;
 pub mod calibration;
@@ -9,6 +9,7 @@ pub mod csv;
 pub mod feedback;
 pub mod recording;
 pub mod replay;
+pub mod report;
 pub mod synthetic;
 pub mod trial;
 mod vec3;

@@ -6,4 +6,5 @@ pub mod demo;
 pub mod feedback;
 pub mod record;
 pub mod replay;
+pub mod report;
 pub mod status;
