@@ -539,7 +539,7 @@ pub fn summary_lines(s: &SessionSummary) -> Vec<String> {
             (Some(pct), Some(change)) => {
                 let (on, of) = s.success_last[leg.index()];
                 format!(
-                    "{} scored, {} on target ({pct:.0} %; last {of}: {on}); mean change {change:+.1} %",
+                    "{} scored, {} on target ({pct:.0} %; {on} of the last {of}); mean change {change:+.1} %",
                     l.scored, l.on_target
                 )
             }
