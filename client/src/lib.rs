@@ -1,10 +1,12 @@
 //! genu-client: everything a genu client needs besides the daemon itself (the ports are
 //! `genu_schemas::ports`, shared with genud): trial replay ([`replay`]), the synthetic gait generator ([`synthetic`]), the
-//! CSV formats ([`csv`]) and per-step feedback logic ([`feedback`]). The `genu` binary is
+//! CSV formats ([`csv`]), per-step feedback logic ([`feedback`]) and its terminal
+//! console ([`console`]). The `genu` binary is
 //! a thin shell over these modules.
 
 pub mod analysis;
 pub mod calibration;
+pub mod console;
 pub mod csv;
 pub mod feedback;
 pub mod recording;

@@ -1,15 +1,23 @@
-//! `genu feedback`: one line per step, the chosen metric against the leg's baseline, whether
-//! the step meets the retraining target, the running success rate, and why a step was not
-//! scored.
+//! `genu feedback`: on a terminal, the patient console (`genu_client::console`, drawn with
+//! ratatui); otherwise, or with `--plain`, one line per step: the chosen metric against the
+//! leg's baseline, whether the step meets the retraining target, the running success rate,
+//! and why a step was not scored.
+//!
+//! This is the imperative shell: it reads IPC, the clock and the keyboard, and hands the
+//! console a view-model to draw.
 
 use std::io::{IsTerminal, Write};
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
 
+use genu_client::console::{
+    self, Action, Connection, ConsoleView, LegsShown, RecentSteps, StepView,
+};
 use genu_client::feedback::{Exclusion, FeedbackState, Metric, StepFeedback, SubjectFile, Verdict};
 use genu_schemas::ports::{IpcError, Session};
-use genu_schemas::{StepEvent, flags};
+use genu_schemas::{DaemonStatus, StepEvent, flags};
+use ratatui::crossterm::event::{self, Event, KeyCode, KeyEventKind, KeyModifiers};
 
 use crate::cli::{FeedbackArgs, MetricArg};
 
@@ -23,8 +31,8 @@ pub fn metric(m: MetricArg) -> Metric {
     }
 }
 
-/// A feedback line. `fancy` adds colour and a bar of the change.
-pub fn line(f: &StepFeedback, state: &FeedbackState, fancy: bool) -> String {
+/// A feedback line, as `--plain` prints it.
+pub fn line(f: &StepFeedback, state: &FeedbackState) -> String {
     let leg = format!("{:>5} #{:<3}", f.leg.name(), f.step_index);
     let unit = state.metric().unit();
     let value = f.value;
@@ -45,24 +53,10 @@ pub fn line(f: &StepFeedback, state: &FeedbackState, fancy: bool) -> String {
         } => {
             let verdict = if on_target { "on target" } else { "off target" };
             let (on, of) = state.success(f.leg);
-            let head = format!(
-                "{leg}  {value:8.1} {unit}  {pct_of_baseline:5.1} % of baseline {:.1}",
+            format!(
+                "{leg}  {value:8.1} {unit}  {pct_of_baseline:5.1} % of baseline {:.1}  {change_pct:+6.1} %  {verdict}  {on}/{of} on target",
                 baseline.mean
-            );
-            if fancy {
-                let bars = ((change_pct.abs() / 2.0).round() as usize).min(25);
-                let bar = if change_pct < 0.0 {
-                    "▼".repeat(bars)
-                } else {
-                    "▲".repeat(bars)
-                };
-                let colour = if on_target { "\x1b[32m" } else { "\x1b[31m" };
-                format!(
-                    "{head}  {colour}{change_pct:+6.1} % {verdict}\x1b[0m  {bar}  {on}/{of} on target"
-                )
-            } else {
-                format!("{head}  {change_pct:+6.1} %  {verdict}  {on}/{of} on target")
-            }
+            )
         }
     }
 }
@@ -78,10 +72,25 @@ fn initial_state(args: &FeedbackArgs) -> anyhow::Result<(FeedbackState, Option<S
 }
 
 pub fn run(args: FeedbackArgs) -> anyhow::Result<()> {
+    if !args.plain && std::io::stdout().is_terminal() {
+        run_console(args)
+    } else {
+        run_plain(args)
+    }
+}
+
+fn excluded_summary(state: &FeedbackState) -> String {
+    let excluded: Vec<String> = Exclusion::ALL
+        .iter()
+        .map(|r| format!("{} {}", r.name(), state.excluded(*r)))
+        .collect();
+    format!("excluded steps: {}", excluded.join(", "))
+}
+
+fn run_plain(args: FeedbackArgs) -> anyhow::Result<()> {
     let session = Session::open(&args.prefix, "genu-feedback")?;
     let steps = session.inbox::<StepEvent>(16, 0)?;
     let (mut state, mut subject) = initial_state(&args)?;
-    let fancy = !args.plain && std::io::stdout().is_terminal();
     let mut stdout = std::io::stdout().lock();
     writeln!(
         stdout,
@@ -100,7 +109,7 @@ pub fn run(args: FeedbackArgs) -> anyhow::Result<()> {
         while let Some(step) = steps.try_next()? {
             let had_baseline = *state.baseline();
             if let Some(f) = state.on_step(&step) {
-                writeln!(stdout, "{}", line(&f, &state, fancy))?;
+                writeln!(stdout, "{}", line(&f, &state))?;
             }
             if let Some(path) = &args.subject
                 && *state.baseline() != had_baseline
@@ -125,10 +134,171 @@ pub fn run(args: FeedbackArgs) -> anyhow::Result<()> {
             Err(e) => return Err(e.into()),
         }
     }
-    let excluded: Vec<String> = Exclusion::ALL
-        .iter()
-        .map(|r| format!("{} {}", r.name(), state.excluded(*r)))
-        .collect();
-    writeln!(stdout, "excluded steps: {}", excluded.join(", "))?;
+    writeln!(stdout, "{}", excluded_summary(&state))?;
     Ok(())
+}
+
+/// How long the console waits for a key before it looks for steps and status again: short
+/// enough that a step shows well within its swing phase.
+const KEY_POLL: Duration = Duration::from_millis(50);
+
+/// The console's own state beside the feedback logic's.
+struct Console {
+    state: FeedbackState,
+    subject: Option<SubjectFile>,
+    recent: RecentSteps,
+    legs: LegsShown,
+    message: Option<String>,
+}
+
+impl Console {
+    /// Writes the baselines to the subject file, if there is one, and says what happened.
+    fn save(&mut self, args: &FeedbackArgs) {
+        let Some(path) = &args.subject else {
+            self.message = Some("no subject file: start with --subject FILE to save".into());
+            return;
+        };
+        let file = self.subject.get_or_insert_with(SubjectFile::default);
+        file.baseline = *self.state.baseline();
+        self.message = Some(match file.save(path) {
+            Ok(()) => format!("baseline saved to {}", path.display()),
+            // The session goes on: the therapist can fix the path's directory and press s.
+            Err(e) => format!("not saved: {e}"),
+        });
+    }
+
+    /// Does what a key asked; false to quit.
+    fn apply(&mut self, action: Action, args: &FeedbackArgs) -> bool {
+        match action {
+            Action::CaptureBaseline => {
+                self.state.capture_baseline();
+                self.message = Some(format!(
+                    "capturing a new baseline from the next {} clean steps per leg",
+                    self.state.baseline_steps()
+                ));
+            }
+            Action::TargetDown => {
+                let t = self.state.target_change_pct() - 1.0;
+                self.state.set_target_change_pct(t);
+            }
+            Action::TargetUp => {
+                let t = self.state.target_change_pct() + 1.0;
+                self.state.set_target_change_pct(t);
+            }
+            Action::NextMetric => {
+                self.state.set_metric(self.state.metric().next());
+                // The strips' numbers are of the old metric.
+                self.recent.clear();
+                self.message = Some(format!("now feeding back {}", self.state.metric().name()));
+            }
+            Action::NextLegs => self.legs = self.legs.next(),
+            Action::Save => self.save(args),
+            Action::Quit => return false,
+        }
+        true
+    }
+}
+
+/// The next key's action, waiting up to `timeout` for one.
+fn next_action(timeout: Duration) -> anyhow::Result<Option<Action>> {
+    if !event::poll(timeout).context("reading the keyboard")? {
+        return Ok(None);
+    }
+    Ok(match event::read().context("reading the keyboard")? {
+        Event::Key(k) if k.kind == KeyEventKind::Press => match k.code {
+            KeyCode::Char(c) => Action::of_key(c, k.modifiers.contains(KeyModifiers::CONTROL)),
+            _ => None,
+        },
+        _ => None,
+    })
+}
+
+fn run_console(args: FeedbackArgs) -> anyhow::Result<()> {
+    let session = Session::open(&args.prefix, "genu-feedback")?;
+    let steps = session.inbox::<StepEvent>(16, 0)?;
+    let status = session
+        .inbox::<DaemonStatus>(4, 1)
+        .context("cannot subscribe to status")?;
+    let (state, subject) = initial_state(&args)?;
+    let message = subject
+        .as_ref()
+        .and(args.subject.as_ref())
+        .map(|p| format!("baselines from {}", p.display()));
+    let mut console = Console {
+        state,
+        subject,
+        recent: RecentSteps::default(),
+        legs: LegsShown::Both,
+        message,
+    };
+    // Raw mode and the alternate screen; ratatui's panic hook restores them on a panic.
+    let mut terminal = ratatui::try_init().context("cannot set up the terminal")?;
+    let result = console_loop(
+        &mut console,
+        &mut terminal,
+        &session,
+        &steps,
+        &status,
+        &args,
+    );
+    // Restore before reporting, so an error lands on the normal screen.
+    ratatui::try_restore().context("cannot restore the terminal")?;
+    result?;
+    println!("{}", excluded_summary(&console.state));
+    Ok(())
+}
+
+fn console_loop(
+    console: &mut Console,
+    terminal: &mut ratatui::DefaultTerminal,
+    session: &Session,
+    steps: &genu_schemas::ports::Inbox<StepEvent>,
+    status: &genu_schemas::ports::Inbox<DaemonStatus>,
+    args: &FeedbackArgs,
+) -> anyhow::Result<()> {
+    let started = Instant::now();
+    let mut last_status: Option<Instant> = None;
+    // No step yet counts from the start, so a daemon without data reads as stale.
+    let mut last_step = started;
+    loop {
+        while status.try_next()?.is_some() {
+            last_status = Some(Instant::now());
+        }
+        while let Some(step) = steps.try_next()? {
+            last_step = Instant::now();
+            let had_baseline = *console.state.baseline();
+            if let Some(f) = console.state.on_step(&step) {
+                console.recent.push(StepView::new(f, &step));
+            }
+            // As in --plain, a baseline captured in the session goes to the subject file.
+            if args.subject.is_some() && *console.state.baseline() != had_baseline {
+                console.save(args);
+            }
+        }
+        let connection =
+            Connection::from_ages(last_status.map(|t| t.elapsed()), last_step.elapsed());
+        let view = ConsoleView::new(
+            &console.state,
+            &console.recent,
+            console.legs,
+            connection,
+            &args.prefix,
+            console.message.clone(),
+        );
+        terminal
+            .draw(|f| console::draw(&view, f))
+            .context("drawing the console")?;
+        let done = args
+            .seconds
+            .is_some_and(|s| started.elapsed().as_secs_f64() >= s)
+            || session.interrupted();
+        if done {
+            return Ok(());
+        }
+        if let Some(action) = next_action(KEY_POLL)?
+            && !console.apply(action, args)
+        {
+            return Ok(());
+        }
+    }
 }
