@@ -700,6 +700,22 @@ mod tests {
     }
 
     #[test]
+    fn larger_screens_stretch_the_scale_and_small_ones_do_not_panic() {
+        let (state, recent) = session(&[step(0, 1, 850.0, 0)]);
+        let v = view(&state, &recent, Connection::Alive);
+        for (w, h) in [(120, 40), (30, 8), (1, 1)] {
+            let mut terminal = Terminal::new(TestBackend::new(w, h)).unwrap();
+            terminal.draw(|f| draw(&v, f)).unwrap();
+            let buf = terminal.backend().buffer();
+            if w == 120 {
+                // The 150 % label ends at the scale's right end, inside the border.
+                let (x, _) = find(buf, "150 %").unwrap();
+                assert_eq!(x + 5, w - 1);
+            }
+        }
+    }
+
+    #[test]
     fn keys_map_to_actions() {
         assert_eq!(Action::of_key('t', false), Some(Action::TargetDown));
         assert_eq!(Action::of_key('T', false), Some(Action::TargetUp));

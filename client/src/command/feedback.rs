@@ -241,9 +241,11 @@ fn run_console(args: FeedbackArgs) -> anyhow::Result<()> {
         &status,
         &args,
     );
-    // Restore before reporting, so an error lands on the normal screen.
-    ratatui::try_restore().context("cannot restore the terminal")?;
+    // Restore before reporting, so an error lands on the normal screen; the loop's error,
+    // if any, says more than a failed restore.
+    let restored = ratatui::try_restore().context("cannot restore the terminal");
     result?;
+    restored?;
     println!("{}", excluded_summary(&console.state));
     Ok(())
 }
