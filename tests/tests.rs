@@ -532,6 +532,8 @@ fn feedback_puts_thrust_steps_on_target_and_normal_steps_off_it() {
         "-15",
         "--subject",
         subject.to_str().unwrap(),
+        "--steps-out",
+        tmp.path("steps.csv").to_str().unwrap(),
     ]);
     // The display subscribes at once; give it a moment before the first step.
     std::thread::sleep(Duration::from_millis(1500));
@@ -584,4 +586,25 @@ fn feedback_puts_thrust_steps_on_target_and_normal_steps_off_it() {
     }
     genud.stop();
     d.assert_clean();
+
+    // The session's steps, written as they came, make a report of the asked size.
+    let steps = Csv::read(&tmp.path("steps.csv"));
+    assert!(steps.rows.len() >= 80, "{} steps logged", steps.rows.len());
+    let png = tmp.path("report.png");
+    let report = std::process::Command::new(util::bin("genu"))
+        .args(["report", tmp.path("steps.csv").to_str().unwrap()])
+        .args(["--target", "-15", "--size", "800x600", "--out"])
+        .arg(&png)
+        .output()
+        .unwrap();
+    assert!(
+        report.status.success(),
+        "{}",
+        String::from_utf8_lossy(&report.stderr)
+    );
+    let bytes = std::fs::read(&png).unwrap();
+    assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n");
+    // IHDR: width and height, big-endian, right after the chunk's length and type.
+    assert_eq!(u32::from_be_bytes(bytes[16..20].try_into().unwrap()), 800);
+    assert_eq!(u32::from_be_bytes(bytes[20..24].try_into().unwrap()), 600);
 }

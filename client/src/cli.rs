@@ -194,6 +194,10 @@ pub struct FeedbackArgs {
     /// this session is written to it.
     #[arg(long, value_name = "FILE")]
     pub subject: Option<std::path::PathBuf>,
+    /// Write the session's steps to this CSV (steps.csv columns) as they arrive, each row
+    /// flushed, so `genu report` can follow any session.
+    #[arg(long, value_name = "FILE.csv")]
+    pub steps_out: Option<std::path::PathBuf>,
     /// Stop after this many seconds (default: until Ctrl-C).
     #[arg(long, value_name = "S")]
     pub seconds: Option<f64>,

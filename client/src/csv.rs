@@ -54,6 +54,12 @@ pub fn write_frame(
     Ok(())
 }
 
+/// Starts a steps.csv: the `# key: value` header lines, then the column line.
+pub fn start_steps(out: &mut impl Write, entries: &[(&str, String)]) -> io::Result<()> {
+    write_header(out, entries)?;
+    writeln!(out, "{STEP_COLUMNS}")
+}
+
 /// One step row. `time_s` maps a plate-clock ns time to the file's time axis.
 pub fn write_step(
     out: &mut impl Write,

@@ -19,6 +19,8 @@ use genu_schemas::ports::{IpcError, Session};
 use genu_schemas::{DaemonStatus, StepEvent, flags};
 use ratatui::crossterm::event::{self, Event, KeyCode, KeyEventKind, KeyModifiers};
 
+use genu_client::csv;
+
 use crate::cli::{FeedbackArgs, MetricArg};
 
 pub fn metric(m: MetricArg) -> Metric {
@@ -87,9 +89,43 @@ fn excluded_summary(state: &FeedbackState) -> String {
     format!("excluded steps: {}", excluded.join(", "))
 }
 
+/// The session's steps.csv (`--steps-out`), each row flushed as its step arrives.
+struct StepsLog(std::io::BufWriter<std::fs::File>);
+
+impl StepsLog {
+    fn create(args: &FeedbackArgs) -> anyhow::Result<Option<StepsLog>> {
+        let Some(path) = &args.steps_out else {
+            return Ok(None);
+        };
+        let file = std::fs::File::create(path)
+            .with_context(|| format!("cannot create {}", path.display()))?;
+        let mut out = std::io::BufWriter::new(file);
+        let header = [
+            ("genu", format!("feedback {}", env!("CARGO_PKG_VERSION"))),
+            ("prefix", args.prefix.clone()),
+            (
+                "t_s",
+                "plate frame t_ns in seconds (CLOCK_MONOTONIC at acquisition)".to_string(),
+            ),
+        ];
+        csv::start_steps(&mut out, &header)?;
+        out.flush()?;
+        Ok(Some(StepsLog(out)))
+    }
+
+    fn write(log: &mut Option<StepsLog>, step: &StepEvent) -> anyhow::Result<()> {
+        if let Some(StepsLog(out)) = log {
+            csv::write_step(out, step, |ns| ns as f64 * 1e-9)?;
+            out.flush()?;
+        }
+        Ok(())
+    }
+}
+
 fn run_plain(args: FeedbackArgs) -> anyhow::Result<()> {
     let session = Session::open(&args.prefix, "genu-feedback")?;
     let steps = session.inbox::<StepEvent>(16, 0)?;
+    let mut log = StepsLog::create(&args)?;
     let (mut state, mut subject) = initial_state(&args)?;
     let mut stdout = std::io::stdout().lock();
     writeln!(
@@ -107,6 +143,7 @@ fn run_plain(args: FeedbackArgs) -> anyhow::Result<()> {
     let started = Instant::now();
     loop {
         while let Some(step) = steps.try_next()? {
+            StepsLog::write(&mut log, &step)?;
             let had_baseline = *state.baseline();
             if let Some(f) = state.on_step(&step) {
                 writeln!(stdout, "{}", line(&f, &state))?;
@@ -149,6 +186,8 @@ struct Console {
     recent: RecentSteps,
     legs: LegsShown,
     message: Option<String>,
+    /// `--steps-out`.
+    log: Option<StepsLog>,
 }
 
 impl Console {
@@ -230,6 +269,7 @@ fn run_console(args: FeedbackArgs) -> anyhow::Result<()> {
         recent: RecentSteps::default(),
         legs: LegsShown::Both,
         message,
+        log: StepsLog::create(&args)?,
     };
     // Raw mode and the alternate screen; ratatui's panic hook restores them on a panic.
     let mut terminal = ratatui::try_init().context("cannot set up the terminal")?;
@@ -267,6 +307,7 @@ fn console_loop(
             last_status = Some(Instant::now());
         }
         while let Some(step) = steps.try_next()? {
+            StepsLog::write(&mut console.log, &step)?;
             last_step = Instant::now();
             let had_baseline = *console.state.baseline();
             if let Some(f) = console.state.on_step(&step) {

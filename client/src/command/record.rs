@@ -59,8 +59,7 @@ pub fn run(args: RecordArgs) -> anyhow::Result<()> {
     let mut steps_out = match &args.steps_out {
         Some(path) => {
             let mut w = open(path)?;
-            csv::write_header(&mut w, &header)?;
-            writeln!(w, "{}", csv::STEP_COLUMNS)?;
+            csv::start_steps(&mut w, &header)?;
             Some(w)
         }
         None => None,
