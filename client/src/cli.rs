@@ -180,16 +180,8 @@ pub struct FeedbackArgs {
     /// Plain lines, no colour or bars (for logs and screen readers).
     #[arg(long)]
     pub plain: bool,
-    /// The per-step number to feed back.
-    #[arg(long, value_enum, default_value_t = MetricArg::FirstPeak)]
-    pub metric: MetricArg,
-    /// Clean steps per leg that form the baseline.
-    #[arg(long, value_name = "N", default_value_t = 10)]
-    pub baseline_steps: usize,
-    /// Target as a signed change against baseline, %: -15 asks for 15 % below baseline
-    /// (a step is on target when its change reaches it).
-    #[arg(long, value_name = "PCT", default_value_t = -10.0, allow_negative_numbers = true)]
-    pub target: f64,
+    #[command(flatten)]
+    pub scoring: ScoringArgs,
     /// Subject file (TOML): its baselines are used when it exists; a baseline captured in
     /// this session is written to it.
     #[arg(long, value_name = "FILE")]
@@ -225,13 +217,22 @@ pub struct ReportArgs {
     /// Image size, px.
     #[arg(long, value_name = "WxH", default_value = "1600x1200", value_parser = genu_client::report::parse_size)]
     pub size: (u32, u32),
-    /// The per-step number to plot and score.
+    #[command(flatten)]
+    pub scoring: ScoringArgs,
+}
+
+/// How steps are scored, shared by `genu feedback` (live) and `genu report` (afterwards), so
+/// a report scores a session as it was fed back.
+#[derive(Debug, Args, Clone, Copy)]
+pub struct ScoringArgs {
+    /// The per-step number to feed back and score.
     #[arg(long, value_enum, default_value_t = MetricArg::FirstPeak)]
     pub metric: MetricArg,
     /// Clean steps per leg that form the baseline.
     #[arg(long, value_name = "N", default_value_t = 10)]
     pub baseline_steps: usize,
-    /// Target as a signed change against baseline, %: -15 asks for 15 % below baseline.
+    /// Target as a signed change against baseline, %: -15 asks for 15 % below baseline
+    /// (a step is on target when its change reaches it).
     #[arg(long, value_name = "PCT", default_value_t = -10.0, allow_negative_numbers = true)]
     pub target: f64,
 }

@@ -65,7 +65,11 @@ pub fn line(f: &StepFeedback, state: &FeedbackState) -> String {
 
 /// The session's state, from the subject file's baselines when there is one.
 fn initial_state(args: &FeedbackArgs) -> anyhow::Result<(FeedbackState, Option<SubjectFile>)> {
-    let state = FeedbackState::new(metric(args.metric), args.baseline_steps, args.target);
+    let state = FeedbackState::new(
+        metric(args.scoring.metric),
+        args.scoring.baseline_steps,
+        args.scoring.target,
+    );
     let Some(path) = args.subject.as_deref().filter(|p| p.exists()) else {
         return Ok((state, None));
     };
@@ -132,13 +136,13 @@ fn run_plain(args: FeedbackArgs) -> anyhow::Result<()> {
         stdout,
         "feedback: {} per step, baseline {} clean steps per leg{}, target {:+} % against baseline",
         state.metric().name(),
-        args.baseline_steps,
+        args.scoring.baseline_steps,
         if subject.is_some() {
             " (from the subject file)"
         } else {
             ""
         },
-        args.target
+        args.scoring.target
     )?;
     let started = Instant::now();
     loop {

@@ -16,9 +16,9 @@ pub fn run(args: ReportArgs) -> anyhow::Result<()> {
         None => None,
     };
     let settings = ReportSettings {
-        metric: metric(args.metric),
-        baseline_steps: args.baseline_steps,
-        target_change_pct: args.target,
+        metric: metric(args.scoring.metric),
+        baseline_steps: args.scoring.baseline_steps,
+        target_change_pct: args.scoring.target,
         baseline,
     };
     let summary = report::summarise(&steps, &settings);
