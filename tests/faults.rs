@@ -309,12 +309,7 @@ fn killed_publishers_are_recovered_from_within_100_ms() {
         "{steps_after} clean steps after the last restart"
     );
 
-    let out = genud.terminate(Duration::from_secs(20));
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    genud.stop();
     assert_no_shm_left(&d);
 }
 
@@ -409,18 +404,8 @@ fn clients_outlive_a_killed_daemon_and_the_new_one_cleans_up_after_it() {
     }
     replay.signal(libc::SIGTERM);
     assert!(replay.wait_output(Duration::from_secs(20)).status.success());
-    let rec = recorder.terminate(Duration::from_secs(20));
-    assert!(
-        rec.status.success(),
-        "{}",
-        String::from_utf8_lossy(&rec.stderr)
-    );
-    let fb = feedback.terminate(Duration::from_secs(20));
-    assert!(
-        fb.status.success(),
-        "{}",
-        String::from_utf8_lossy(&fb.stderr)
-    );
+    recorder.stop();
+    feedback.stop();
 
     let csv = Csv::read(&frames);
     let seqs: Vec<u64> = csv.u64s("seq").into_iter().step_by(2).collect();
@@ -440,12 +425,7 @@ fn clients_outlive_a_killed_daemon_and_the_new_one_cleans_up_after_it() {
         );
         assert!(reconnect_ms < 1000.0, "round {round}: {reconnect_ms} ms");
     }
-    let out = genud.terminate(Duration::from_secs(20));
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    genud.stop();
     assert_no_shm_left(&d);
 }
 
@@ -589,12 +569,7 @@ fn killed_and_stopped_subscribers_cost_genud_nothing() {
         u64_field(s, "frames_in") == sent && u64_field(s, "frames_out") == sent
     });
     assert_eq!(u64_field(&s, "gaps"), 0, "{s}");
-    let out = genud.terminate(Duration::from_secs(20));
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    genud.stop();
     assert_no_shm_left(&d);
 }
 
@@ -1577,18 +1552,13 @@ fn an_unpaced_burst_of_100k_plate_frames_is_accounted_for() {
         burst_out.len()
     );
     assert!(rec.status.success(), "{rec_text}");
-    let out_genud = genud.terminate(Duration::from_secs(20));
-    assert!(
-        out_genud.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out_genud.stderr)
-    );
+    genud.stop();
     assert_no_shm_left(&d);
 
     assert!(out.iter().all(|o| o.finite), "non-finite output");
     assert_eq!(delta("frames_out"), delta("frames_in"), "{after}");
-    // Poses can be lost the same way (a 256-deep queue), but genud publishes no count of
-    // them (its kinematics_gaps stays inside the pipeline), so only this much is checkable.
+    // Poses can be lost the same way (a 256-deep queue); they count in `kinematics_gaps`
+    // unless the stream then restarts on a new base, so only this much is exact.
     assert!(
         delta("kinematics_in") <= burst_poses + tail.poses,
         "{after}"

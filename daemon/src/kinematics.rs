@@ -161,9 +161,10 @@ impl KinematicsHistory {
                 rotation: Matrix3::identity(),
             }; SEGMENT_COUNT],
         };
+        let poses = frame.segments.each_ref().map(Pose::from_wire);
         let mut usable = 0u32;
-        for (i, segment) in frame.segments.iter().enumerate() {
-            if Pose::from_wire(segment).is_valid_rotation(ROTATION_TOLERANCE) {
+        for (i, pose) in poses.iter().enumerate() {
+            if pose.is_valid_rotation(ROTATION_TOLERANCE) {
                 usable |= frame.valid_mask & (1 << i);
             }
         }
@@ -173,9 +174,8 @@ impl KinematicsHistory {
             quality |= flags::POSE_IMPLAUSIBLE;
         }
         usable &= !sample.implausible_mask;
-        for i in 0..SEGMENT_COUNT {
+        for (i, pose) in poses.iter().enumerate() {
             let bit = 1u32 << i;
-            let pose = Pose::from_wire(&frame.segments[i]);
             if usable & bit == 0 {
                 if frame.valid_mask & bit != 0 {
                     quality |= flags::SEGMENT_INVALID;
