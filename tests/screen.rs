@@ -1,6 +1,8 @@
 //! Browser tests: a real headless Chromium (`util::browser`) loading pages, reading their DOM
-//! and screenshotting them. Needs Debian's `chromium` package (or `$GENU_CHROMIUM`).
-//! Timings go to stderr (`cargo test --test screen -- --nocapture`); none is asserted.
+//! and screenshotting them, first a plain page (the harness), then the patient screen of
+//! `genu screen` fed by real genud and replay processes. Needs Debian's `chromium` package (or
+//! `$GENU_CHROMIUM`). Timings go to stderr (`cargo test --test screen -- --nocapture`); none
+//! is asserted. The screen's screenshots are kept in `target/tmp/screen/` to look at.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
@@ -11,8 +13,8 @@ use std::time::{Duration, Instant};
 
 use serde_json::json;
 
-use util::TempDir;
-use util::browser::{Browser, base64_decode, live_processes};
+use util::browser::{Browser, Page, base64_decode, live_processes};
+use util::{Domain, Proc, TempDir, start_genud};
 
 /// A `data:` URL holding `html`, every byte but letters and digits percent-encoded (a raw `#`
 /// would end the document at a fragment, a raw `%` would start an escape).
@@ -158,5 +160,207 @@ fn headless_chromium_reads_a_pages_dom_and_screenshots_it() {
     eprintln!(
         "launch {launched:?}, page loaded {opened:?}, text seen {seen:?}, \
          screenshot ({n} bytes) {shot:?}, all gone {dropped:?}"
+    );
+}
+
+/// Starts `genu screen` on a free port of the loopback and returns it with its page's URL,
+/// read from the line it prints once it serves.
+fn start_screen(d: &Domain, args: &[&str]) -> (Proc, String) {
+    use std::io::BufRead;
+    let mut all = vec!["screen", "--listen", "127.0.0.1:0"];
+    all.extend_from_slice(args);
+    let mut screen = d.genu(&all);
+    let out = screen.child.as_mut().unwrap().stdout.take().unwrap();
+    let mut lines = std::io::BufReader::new(out).lines();
+    let first = lines.next().expect("genu screen printed nothing").unwrap();
+    // "genu screen: serving http://127.0.0.1:PORT/ for prefix P; Ctrl-C to stop"
+    let url = first
+        .split_whitespace()
+        .find(|w| w.starts_with("http://"))
+        .unwrap_or_else(|| panic!("no URL in {first:?}"))
+        .to_string();
+    // Keep reading, so the screen never blocks on a full pipe.
+    std::thread::spawn(move || lines.for_each(drop));
+    (screen, url)
+}
+
+/// The page's state as the test reads it: the badge, the bar, steps seen, and the strip's
+/// scored steps (on, off) over both legs.
+fn page_state(page: &Page) -> serde_json::Value {
+    page.eval(
+        "(() => { const strip = [...document.querySelectorAll('.strip .step')]; \
+           const c = document.getElementById('trace'); \
+           return { badge: document.getElementById('badge').dataset.connection, \
+             bar: document.getElementById('bar').dataset.state, \
+             number: document.getElementById('number').textContent, \
+             steps: Number(document.body.dataset.steps), \
+             on: strip.filter(s => s.dataset.state == 'on').length, \
+             off: strip.filter(s => s.dataset.state == 'off').length, \
+             trace_points: Number(c.dataset.points || 0), \
+             trace_baseline: c.dataset.baseline }; })()",
+    )
+    .unwrap()
+}
+
+/// Waits until the page's `js` holds, failing with the page's state.
+fn wait_page(page: &Page, js: &str, timeout: Duration, what: &str) {
+    if let Err(e) = page.wait_for(js, timeout) {
+        panic!("{what}: {e}; page {}", page_state(page));
+    }
+}
+
+/// Where the screenshots are kept for people to look at.
+fn screenshot_dir() -> std::path::PathBuf {
+    let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("screen");
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// Replays `stances` synthetic stances (both legs counted) at twice real time.
+fn replay(d: &Domain, stances: &str, thrust: bool) -> Proc {
+    let mut args = vec!["replay", "--synthetic", "--steps", stances, "--speed", "2"];
+    if thrust {
+        args.push("--medial-thrust");
+    }
+    d.genu(&args)
+}
+
+/// genud, `genu screen` and a synthetic subject walking normally, then with a medial thrust,
+/// watched through a real browser's DOM: steps arrive, the bar turns from off target to on
+/// target, the trace has its baseline, and the badge follows genud's death and restart.
+#[test]
+fn the_patient_screen_shows_thrust_steps_on_target_and_follows_the_daemon() {
+    let start = Instant::now();
+    let d = Domain::new("screen");
+    let tmp = TempDir::new("screen-e2e");
+    let shots = screenshot_dir();
+    // A loaded test machine can overrun the 100 µs budget, and a step with a fallback solve
+    // is excluded: give the solver room, this test is about the screen.
+    let config = tmp.path("genu.toml");
+    std::fs::write(&config, "[solver]\nbudget_us = 1000000\n").unwrap();
+    let config = config.to_str().unwrap().to_string();
+    let mut genud = start_genud(&d, &["--config", &config]);
+    let steps_csv = tmp.path("steps.csv");
+    let (screen, url) = start_screen(
+        &d,
+        &[
+            "--baseline-steps",
+            "5",
+            "--target",
+            "-15",
+            "--steps-out",
+            steps_csv.to_str().unwrap(),
+        ],
+    );
+    let browser = Browser::launch();
+    let page = browser.open(&url, (1920, 1080));
+    // genud reports, but nobody walks yet.
+    wait_page(
+        &page,
+        "document.getElementById('badge').dataset.connection == 'stale'",
+        Duration::from_secs(10),
+        "the badge says data stale before anyone walks",
+    );
+
+    // Normal walking: 5 baseline steps per leg, then about 10 scored per leg, off target.
+    let normal = replay(&d, "30", false);
+    wait_page(
+        &page,
+        "document.getElementById('bar').dataset.state == 'off' \
+         && document.getElementById('badge').dataset.connection == 'alive'",
+        Duration::from_secs(60),
+        "a normal step is scored off target",
+    );
+    // The bar eases to its new width in 0.25 s; let it land before the picture.
+    std::thread::sleep(Duration::from_millis(600));
+    page.screenshot(&shots.join("screen-normal.png"));
+    assert!(normal.wait_output(Duration::from_secs(60)).status.success());
+    let after_normal = page_state(&page);
+    eprintln!("after normal walking: {after_normal}");
+    let (on, off) = (
+        after_normal["on"].as_u64().unwrap(),
+        after_normal["off"].as_u64().unwrap(),
+    );
+    assert!(
+        off >= 12 && on * 10 <= off,
+        "normal steps: {on} on, {off} off"
+    );
+    assert!(after_normal["trace_points"].as_u64().unwrap() > 5);
+    assert_eq!(after_normal["trace_baseline"], "yes");
+
+    // Medial thrust: the first-peak medial force drops by about a sixth, past the target.
+    let thrust = replay(&d, "30", true);
+    let steps_before = after_normal["steps"].as_u64().unwrap();
+    wait_page(
+        &page,
+        &format!(
+            "Number(document.body.dataset.steps) > {steps_before} + 4 \
+             && document.getElementById('bar').dataset.state == 'on'"
+        ),
+        Duration::from_secs(60),
+        "a thrust step is scored on target",
+    );
+    std::thread::sleep(Duration::from_millis(600));
+    page.screenshot(&shots.join("screen-thrust.png"));
+    assert!(thrust.wait_output(Duration::from_secs(60)).status.success());
+    let after_thrust = page_state(&page);
+    eprintln!("after thrust walking: {after_thrust}");
+    // The strip's last 20 steps per leg are now mostly thrust steps.
+    let (on, off) = (
+        after_thrust["on"].as_u64().unwrap(),
+        after_thrust["off"].as_u64().unwrap(),
+    );
+    assert!(on >= 16 && on > 3 * off, "after thrust: {on} on, {off} off");
+
+    // genud dies: the badge says so; a new genud and walking make it alive again.
+    genud.signal(libc::SIGKILL);
+    let _ = genud.wait_output(Duration::from_secs(10));
+    let killed = Instant::now();
+    wait_page(
+        &page,
+        "document.getElementById('badge').dataset.connection == 'no-daemon'",
+        Duration::from_secs(10),
+        "the badge says no daemon after genud was killed",
+    );
+    let no_daemon_after = killed.elapsed();
+    page.screenshot(&shots.join("screen-no-daemon.png"));
+    genud = start_genud(&d, &["--config", &config]);
+    let restarted = Instant::now();
+    let walking = replay(&d, "8", false);
+    wait_page(
+        &page,
+        "document.getElementById('badge').dataset.connection == 'alive'",
+        Duration::from_secs(30),
+        "the badge says alive after genud restarted",
+    );
+    let alive_after = restarted.elapsed();
+    assert!(
+        walking
+            .wait_output(Duration::from_secs(60))
+            .status
+            .success()
+    );
+
+    drop(page);
+    drop(browser);
+    let out = screen.stop();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    genud.stop();
+    d.assert_clean();
+    // Every step the screen scored went to its steps.csv as it came.
+    let logged = util::Csv::read(&steps_csv).rows.len() as u64;
+    assert!(
+        logged >= after_thrust["steps"].as_u64().unwrap(),
+        "{logged} steps logged"
+    );
+    eprintln!(
+        "screen e2e: no daemon shown {no_daemon_after:?} after the kill, alive {alive_after:?} \
+         after the restart, {logged} steps, {:?} in all; screenshots in {}",
+        start.elapsed(),
+        shots.display()
     );
 }

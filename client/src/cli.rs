@@ -23,8 +23,12 @@ pub enum Command {
     Replay(ReplayArgs),
     /// Write P/knee_load (and P/steps) to CSV.
     Record(RecordArgs),
-    /// Per-step feedback against a baseline, for gait retraining.
+    /// Per-step feedback against a baseline, for gait retraining: the operator console on a
+    /// terminal, else one line per step.
     Feedback(FeedbackArgs),
+    /// The patient screen: serve a page that shows every step against the target, live, to
+    /// any number of browsers.
+    Screen(ScreenArgs),
     /// Draw a session's steps.csv (and frames.csv) as one PNG: per-step metric against
     /// baseline and target, stance-averaged medial force, and the summary.
     Report(ReportArgs),
@@ -181,6 +185,34 @@ pub struct FeedbackArgs {
     #[arg(long)]
     pub plain: bool,
     #[command(flatten)]
+    pub live: LiveArgs,
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum LegsArg {
+    Both,
+    Right,
+    Left,
+}
+
+#[derive(Debug, Args)]
+pub struct ScreenArgs {
+    /// Address to serve the page on. The default is this machine only; `0.0.0.0:8080`
+    /// serves every network the machine is on (a screen on another computer), and port 0
+    /// picks a free port (the line on stdout names it).
+    #[arg(long, value_name = "ADDR:PORT", default_value = "127.0.0.1:8080")]
+    pub listen: std::net::SocketAddr,
+    /// The legs the screen shows (the treated knee alone, or both).
+    #[arg(long, value_enum, default_value_t = LegsArg::Both)]
+    pub legs: LegsArg,
+    #[command(flatten)]
+    pub live: LiveArgs,
+}
+
+/// What every live scoring client (`genu feedback`, `genu screen`) is told.
+#[derive(Debug, Args)]
+pub struct LiveArgs {
+    #[command(flatten)]
     pub scoring: ScoringArgs,
     /// Subject file (TOML): its baselines are used when it exists; a baseline captured in
     /// this session is written to it.
@@ -221,8 +253,8 @@ pub struct ReportArgs {
     pub scoring: ScoringArgs,
 }
 
-/// How steps are scored, shared by `genu feedback` (live) and `genu report` (afterwards), so
-/// a report scores a session as it was fed back.
+/// How steps are scored, shared by `genu feedback` and `genu screen` (live) and `genu report`
+/// (afterwards), so a report scores a session as it was fed back.
 #[derive(Debug, Args, Clone, Copy)]
 pub struct ScoringArgs {
     /// The per-step number to feed back and score.

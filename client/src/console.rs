@@ -5,108 +5,19 @@
 //! (the shell) feeds steps and status ages in, turns keys into [`Action`]s and hands
 //! [`ConsoleView`]s to [`draw`], so the rendering is testable on ratatui's `TestBackend`.
 
-use std::collections::VecDeque;
-use std::time::Duration;
-
 use ratatui::Frame;
 use ratatui::layout::{Constraint, Layout, Rect};
 use ratatui::style::{Color, Modifier, Style};
 use ratatui::text::{Line, Span};
 use ratatui::widgets::{Block, Paragraph};
 
-use genu_schemas::{Leg, StepEvent};
+use genu_schemas::Leg;
 
 use crate::feedback::{Exclusion, FeedbackState, Metric, SUCCESS_WINDOW, StepFeedback, Verdict};
+pub use crate::live::{Connection, LegsShown, RecentSteps, StepView};
 
 /// Steps per leg each strip shows.
 pub const STRIP_STEPS: usize = 10;
-
-/// genud reports its status every second; two missed reports mean it is not there.
-pub const NO_DAEMON_AFTER: Duration = Duration::from_secs(2);
-
-/// A walking subject lands a step on each leg about every second; this long without one
-/// means the plates or the pose stream stopped, not that the subject paused between steps.
-pub const STALE_AFTER: Duration = Duration::from_secs(5);
-
-/// What the console shows of the daemon's health.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Connection {
-    /// No status from genud within [`NO_DAEMON_AFTER`].
-    NoDaemon,
-    /// genud reports, but no step arrived within [`STALE_AFTER`].
-    DataStale,
-    /// genud reports and steps arrive.
-    Alive,
-}
-
-impl Connection {
-    /// The state from the age of the last status report and of the last step (`None`:
-    /// none yet; for steps, counted from the console's start).
-    pub fn from_ages(status_age: Option<Duration>, step_age: Duration) -> Connection {
-        match status_age {
-            None => Connection::NoDaemon,
-            Some(age) if age > NO_DAEMON_AFTER => Connection::NoDaemon,
-            Some(_) if step_age > STALE_AFTER => Connection::DataStale,
-            Some(_) => Connection::Alive,
-        }
-    }
-
-    /// Name for display.
-    pub fn name(self) -> &'static str {
-        match self {
-            Connection::NoDaemon => "no daemon",
-            Connection::DataStale => "data stale",
-            Connection::Alive => "alive",
-        }
-    }
-
-    fn colour(self) -> Color {
-        match self {
-            Connection::NoDaemon => Color::Red,
-            Connection::DataStale => Color::Yellow,
-            Connection::Alive => Color::Green,
-        }
-    }
-}
-
-/// Which legs the console shows.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum LegsShown {
-    /// The right leg only.
-    Right,
-    /// The left leg only.
-    Left,
-    /// Both legs.
-    Both,
-}
-
-impl LegsShown {
-    /// The next choice, as `l` cycles: right, left, both.
-    pub fn next(self) -> LegsShown {
-        match self {
-            LegsShown::Right => LegsShown::Left,
-            LegsShown::Left => LegsShown::Both,
-            LegsShown::Both => LegsShown::Right,
-        }
-    }
-
-    /// True when `leg` is shown.
-    pub fn shows(self, leg: Leg) -> bool {
-        matches!(
-            (self, leg),
-            (LegsShown::Both, _) | (LegsShown::Right, Leg::Right) | (LegsShown::Left, Leg::Left)
-        )
-    }
-
-    /// Name for display.
-    pub fn name(self) -> &'static str {
-        match self {
-            LegsShown::Right => "right",
-            LegsShown::Left => "left",
-            LegsShown::Both => "both",
-        }
-    }
-}
 
 /// What a key asks for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -141,69 +52,6 @@ impl Action {
             ('s', _) => Some(Action::Save),
             ('q', _) => Some(Action::Quit),
             _ => None,
-        }
-    }
-}
-
-/// One step as the console shows it: its feedback and the forces beside the metric.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct StepView {
-    /// The step's feedback.
-    pub feedback: StepFeedback,
-    /// Peak knee adduction moment, N·m.
-    pub peak_kam_nm: f64,
-    /// First peak of total contact force, N.
-    pub peak1_total_n: f64,
-    /// First peak of medial contact force, N.
-    pub peak1_medial_n: f64,
-}
-
-impl StepView {
-    /// The view of `step`, read as `feedback`.
-    pub fn new(feedback: StepFeedback, step: &StepEvent) -> StepView {
-        StepView {
-            feedback,
-            peak_kam_nm: step.peak_kam_nm,
-            peak1_total_n: step.peak1_total_n,
-            peak1_medial_n: step.peak1_medial_n,
-        }
-    }
-}
-
-/// Each leg's last [`STRIP_STEPS`] steps, and the last step of either leg.
-#[derive(Debug, Clone, Default)]
-pub struct RecentSteps {
-    legs: [VecDeque<StepView>; 2],
-    last: Option<StepView>,
-}
-
-impl RecentSteps {
-    /// Remembers a step.
-    pub fn push(&mut self, step: StepView) {
-        let strip = &mut self.legs[step.feedback.leg.index()];
-        if strip.len() == STRIP_STEPS {
-            strip.pop_front();
-        }
-        strip.push_back(step);
-        self.last = Some(step);
-    }
-
-    /// Forgets every step (their numbers belong to another metric once it changes).
-    pub fn clear(&mut self) {
-        *self = RecentSteps::default();
-    }
-
-    /// The leg's last steps, oldest first.
-    pub fn of(&self, leg: Leg) -> impl Iterator<Item = &StepView> {
-        self.legs[leg.index()].iter()
-    }
-
-    /// The newest step among `legs`.
-    pub fn last_shown(&self, legs: LegsShown) -> Option<StepView> {
-        match legs {
-            LegsShown::Both => self.last,
-            LegsShown::Right => self.legs[0].back().copied(),
-            LegsShown::Left => self.legs[1].back().copied(),
         }
     }
 }
@@ -253,7 +101,7 @@ impl ConsoleView {
             current: recent.last_shown(legs),
             strips: shown
                 .iter()
-                .map(|l| (*l, recent.of(*l).copied().collect()))
+                .map(|l| (*l, recent.last(*l, STRIP_STEPS).copied().collect()))
                 .collect(),
             success: shown
                 .iter()
@@ -287,6 +135,14 @@ const ESTIMATOR: &str = "static optimisation, point contact";
 /// The scale under the current step spans this share of baseline, %.
 const SCALE_PCT: (f64, f64) = (50.0, 150.0);
 
+fn connection_colour(c: Connection) -> Color {
+    match c {
+        Connection::NoDaemon => Color::Red,
+        Connection::DataStale => Color::Yellow,
+        Connection::Alive => Color::Green,
+    }
+}
+
 const ON: Color = Color::Green;
 const OFF: Color = Color::Red;
 const EXCLUDED: Color = Color::Yellow;
@@ -300,7 +156,7 @@ pub fn draw(view: &ConsoleView, frame: &mut Frame) {
         Span::styled(
             view.connection.name(),
             Style::new()
-                .fg(view.connection.colour())
+                .fg(connection_colour(view.connection))
                 .add_modifier(Modifier::BOLD),
         ),
         Span::raw(" "),
@@ -366,7 +222,7 @@ fn current_line(view: &ConsoleView) -> Line<'static> {
                 "no daemon: no status from genud on prefix {} — is it running?",
                 view.prefix
             ),
-            Style::new().fg(Connection::NoDaemon.colour()),
+            Style::new().fg(connection_colour(Connection::NoDaemon)),
         ));
     }
     let Some(s) = view.current else {
@@ -551,7 +407,7 @@ fn excluded_line(view: &ConsoleView) -> Line<'static> {
 mod tests {
     #![allow(clippy::unwrap_used)]
     use super::*;
-    use genu_schemas::flags;
+    use genu_schemas::{StepEvent, flags};
     use ratatui::Terminal;
     use ratatui::backend::TestBackend;
     use ratatui::buffer::Buffer;
@@ -665,21 +521,6 @@ mod tests {
         assert!(find(&buf, "no daemon: no status from genud on prefix genu").is_some());
         assert!(find(&buf, "ON TARGET").is_none());
         assert!(find(&buf, "▼").is_none());
-    }
-
-    #[test]
-    fn the_connection_state_follows_the_ages_of_status_and_steps() {
-        let s = Duration::from_secs;
-        assert_eq!(Connection::from_ages(None, s(0)), Connection::NoDaemon);
-        assert_eq!(
-            Connection::from_ages(Some(s(3)), s(0)),
-            Connection::NoDaemon
-        );
-        assert_eq!(
-            Connection::from_ages(Some(s(1)), s(6)),
-            Connection::DataStale
-        );
-        assert_eq!(Connection::from_ages(Some(s(1)), s(1)), Connection::Alive);
     }
 
     #[test]

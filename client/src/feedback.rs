@@ -17,6 +17,8 @@ use serde::{Deserialize, Serialize};
 
 use genu_schemas::{Leg, StepEvent, flags};
 
+use crate::stance::STANCE_POINTS;
+
 /// Scored steps per leg the running success rate covers.
 pub const SUCCESS_WINDOW: usize = 10;
 
@@ -213,6 +215,42 @@ pub struct SubjectFile {
     pub subject: Option<String>,
     /// Baselines, `[right, left]`.
     pub baseline: [LegBaseline; 2],
+    /// Each leg's baseline stance curve, `[right, left]`, where a display captured one.
+    pub stance: [Option<BaselineStance>; 2],
+}
+
+/// A leg's baseline stance: the mean medial force of its baseline steps at 0…100 % of
+/// stance ([`STANCE_POINTS`] values) and their mean duration, so a display can draw the
+/// baseline under the live stance. In the subject file as `[baseline.right.stance]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BaselineStance {
+    /// Mean stance duration, s.
+    pub duration_s: f64,
+    /// Mean medial contact force, N, at 0, 1, …, 100 % of stance.
+    pub medial_n: Vec<f64>,
+}
+
+impl BaselineStance {
+    /// Why this is not a usable baseline stance, if it is not.
+    fn problem(&self) -> Option<String> {
+        if !(self.duration_s.is_finite() && self.duration_s > 0.0 && self.duration_s <= 10.0) {
+            Some(format!(
+                "duration_s must be 0–10 s, got {}",
+                self.duration_s
+            ))
+        } else if self.medial_n.len() != STANCE_POINTS {
+            Some(format!(
+                "medial_n must have {STANCE_POINTS} values (0…100 % of stance), got {}",
+                self.medial_n.len()
+            ))
+        } else {
+            self.medial_n
+                .iter()
+                .find(|v| !v.is_finite())
+                .map(|v| format!("medial_n must be finite numbers, got {v}"))
+        }
+    }
 }
 
 /// Why a subject file could not be read or written.
@@ -282,11 +320,14 @@ struct LegToml {
     peak_kam_nm: Option<BaselineStats>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     first_peak_total_n: Option<BaselineStats>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    stance: Option<BaselineStance>,
 }
 
 impl LegToml {
-    fn from_baseline(b: &LegBaseline) -> Self {
+    fn from_baseline(b: &LegBaseline, stance: Option<BaselineStance>) -> Self {
         LegToml {
+            stance,
             first_peak_medial_n: b.get(Metric::FirstPeak),
             second_peak_medial_n: b.get(Metric::SecondPeak),
             medial_impulse_ns: b.get(Metric::Impulse),
@@ -321,6 +362,7 @@ impl SubjectFile {
                 raw.baseline.right.to_baseline(),
                 raw.baseline.left.to_baseline(),
             ],
+            stance: [raw.baseline.right.stance, raw.baseline.left.stance],
         };
         for leg in Leg::BOTH {
             for metric in Metric::ALL {
@@ -344,6 +386,14 @@ impl SubjectFile {
                     }
                 }
             }
+            if let Some(message) = file.stance[leg.index()].as_ref().and_then(|s| s.problem()) {
+                return Err(SubjectFileError::Invalid {
+                    path: path.to_string(),
+                    leg: leg.name(),
+                    metric: "stance",
+                    message,
+                });
+            }
         }
         Ok(file)
     }
@@ -353,8 +403,8 @@ impl SubjectFile {
         let raw = SubjectToml {
             subject: self.subject.clone(),
             baseline: BaselineToml {
-                right: LegToml::from_baseline(&self.baseline[0]),
-                left: LegToml::from_baseline(&self.baseline[1]),
+                right: LegToml::from_baseline(&self.baseline[0], self.stance[0].clone()),
+                left: LegToml::from_baseline(&self.baseline[1], self.stance[1].clone()),
             },
         };
         // Serialising these plain structs cannot fail; an empty file is the fallback.
@@ -728,9 +778,14 @@ mod tests {
                 ..step(1, v, 0)
             });
         }
+        let stance = BaselineStance {
+            duration_s: 0.68,
+            medial_n: (0..STANCE_POINTS).map(|k| 10.0 * k as f64).collect(),
+        };
         let file = SubjectFile {
             subject: Some("P07".into()),
             baseline: *f.baseline(),
+            stance: [None, Some(stance.clone())],
         };
         let text = file.to_toml();
         assert!(
@@ -759,6 +814,22 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(unknown.contains("q.toml"), "{unknown}");
+        let short = BaselineStance {
+            medial_n: vec![1.0; 3],
+            ..stance
+        };
+        let text = SubjectFile {
+            stance: [Some(short), None],
+            ..Default::default()
+        }
+        .to_toml();
+        let short = SubjectFile::from_toml(&text, "s.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            short.contains("baseline.right.stance") && short.contains("101 values"),
+            "{short}"
+        );
     }
 
     #[test]

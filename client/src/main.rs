@@ -16,6 +16,7 @@ fn main() -> ExitCode {
         cli::Command::Replay(a) => command::replay::run(a),
         cli::Command::Record(a) => command::record::run(a),
         cli::Command::Feedback(a) => command::feedback::run(a),
+        cli::Command::Screen(a) => command::screen::run(a),
         cli::Command::Report(a) => command::report::run(a),
         cli::Command::Status(a) => command::status::run(a),
         cli::Command::Analyze(a) => command::analyze::run(a),

@@ -27,8 +27,8 @@ use crate::feedback::{BaselineStats, Exclusion, FeedbackState, LegBaseline, Metr
 /// Scored steps per leg at the end of the session whose stance curve is drawn as "retrained".
 pub const RETRAINED_STEPS: usize = 10;
 
-/// Points per stance curve: 0, 1, …, 100 % stance.
-pub const STANCE_POINTS: usize = 101;
+use crate::stance::{self, Resampled, StanceSample};
+pub use crate::stance::{STANCE_POINTS, StanceCurve};
 
 /// Smallest and largest PNG the report draws, px. Below the minimum the labels overlap;
 /// above the maximum the RGB buffer alone would be hundreds of MB.
@@ -560,19 +560,6 @@ pub fn summary_lines(s: &SessionSummary) -> Vec<String> {
     lines
 }
 
-/// A mean stance curve over some steps: medial force and its envelope, N, at 0…100 % stance.
-#[derive(Debug, Clone, PartialEq)]
-pub struct StanceCurve {
-    /// Steps averaged.
-    pub steps: usize,
-    /// Medial force, N, at each % of stance.
-    pub medial_n: Vec<f64>,
-    /// Envelope lower end, N.
-    pub envelope_min_n: Vec<f64>,
-    /// Envelope upper end, N.
-    pub envelope_max_n: Vec<f64>,
-}
-
 /// One leg's stance curves: its baseline steps and its last retrained steps.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct LegCurves {
@@ -582,25 +569,10 @@ pub struct LegCurves {
     pub retrained: Option<StanceCurve>,
 }
 
-/// Linear interpolation of `(t, v)` samples (sorted by t) at `t`.
-fn interpolate(samples: &[(f64, [f64; 3])], t: f64) -> [f64; 3] {
-    let i = samples.partition_point(|(ts, _)| *ts < t);
-    if i == 0 {
-        return samples[0].1;
-    }
-    if i >= samples.len() {
-        return samples[samples.len() - 1].1;
-    }
-    let (t0, a) = samples[i - 1];
-    let (t1, b) = samples[i];
-    let w = if t1 > t0 { (t - t0) / (t1 - t0) } else { 0.0 };
-    [0, 1, 2].map(|k| a[k] + w * (b[k] - a[k]))
-}
-
 /// One step's stance, time-normalised: the leg's in-stance frames between heel strike and
 /// toe off, resampled at 0…100 %. `None` with fewer than two frames.
-fn normalised_stance(frames: &[FrameRow], step: &StepRow) -> Option<[Vec<f64>; 3]> {
-    let samples: Vec<(f64, [f64; 3])> = frames
+fn normalised_stance(frames: &[FrameRow], step: &StepRow) -> Option<Resampled> {
+    let samples: Vec<StanceSample> = frames
         .iter()
         .filter(|f| {
             f.leg == step.leg
@@ -608,43 +580,22 @@ fn normalised_stance(frames: &[FrameRow], step: &StepRow) -> Option<[Vec<f64>; 3
                 && f.t_s >= step.t_heel_strike_s
                 && f.t_s <= step.t_toe_off_s
         })
-        .map(|f| (f.t_s, [f.medial_n, f.envelope_min_n, f.envelope_max_n]))
+        .map(|f| StanceSample {
+            t_s: f.t_s,
+            medial_n: f.medial_n,
+            envelope_min_n: f.envelope_min_n,
+            envelope_max_n: f.envelope_max_n,
+        })
         .collect();
-    let (first, last) = (samples.first()?.0, samples.last()?.0);
-    if samples.len() < 2 || last <= first {
-        return None;
-    }
-    let mut out: [Vec<f64>; 3] = Default::default();
-    for k in 0..STANCE_POINTS {
-        let t = first + (last - first) * k as f64 / (STANCE_POINTS - 1) as f64;
-        let v = interpolate(&samples, t);
-        for (o, v) in out.iter_mut().zip(v) {
-            o.push(v);
-        }
-    }
-    Some(out)
+    stance::resample(&samples)
 }
 
 fn mean_curve<'a>(
     frames: &[FrameRow],
     steps: impl Iterator<Item = &'a StepRow>,
 ) -> Option<StanceCurve> {
-    let curves: Vec<[Vec<f64>; 3]> = steps.filter_map(|s| normalised_stance(frames, s)).collect();
-    if curves.is_empty() {
-        return None;
-    }
-    let n = curves.len() as f64;
-    let mean = |k: usize| -> Vec<f64> {
-        (0..STANCE_POINTS)
-            .map(|i| curves.iter().map(|c| c[k][i]).sum::<f64>() / n)
-            .collect()
-    };
-    Some(StanceCurve {
-        steps: curves.len(),
-        medial_n: mean(0),
-        envelope_min_n: mean(1),
-        envelope_max_n: mean(2),
-    })
+    let curves: Vec<Resampled> = steps.filter_map(|s| normalised_stance(frames, s)).collect();
+    StanceCurve::mean(&curves)
 }
 
 /// Each leg's mean stance curves, `[right, left]`: baseline steps (those that were

@@ -14,24 +14,13 @@ use anyhow::Context;
 use genu_client::console::{
     self, Action, Connection, ConsoleView, LegsShown, RecentSteps, StepView,
 };
-use genu_client::feedback::{Exclusion, FeedbackState, Metric, StepFeedback, SubjectFile, Verdict};
+use genu_client::feedback::{Exclusion, FeedbackState, StepFeedback, SubjectFile, Verdict};
 use genu_schemas::ports::{IpcError, Session};
 use genu_schemas::{DaemonStatus, StepEvent, flags};
 use ratatui::crossterm::event::{self, Event, KeyCode, KeyEventKind, KeyModifiers};
 
-use genu_client::csv;
-
-use crate::cli::{FeedbackArgs, MetricArg};
-
-pub fn metric(m: MetricArg) -> Metric {
-    match m {
-        MetricArg::FirstPeak => Metric::FirstPeak,
-        MetricArg::SecondPeak => Metric::SecondPeak,
-        MetricArg::Impulse => Metric::Impulse,
-        MetricArg::Kam => Metric::Kam,
-        MetricArg::FirstPeakTotal => Metric::FirstPeakTotal,
-    }
-}
+use super::live::{self, StepsLog};
+use crate::cli::FeedbackArgs;
 
 /// A feedback line, as `--plain` prints it.
 pub fn line(f: &StepFeedback, state: &FeedbackState) -> String {
@@ -63,20 +52,6 @@ pub fn line(f: &StepFeedback, state: &FeedbackState) -> String {
     }
 }
 
-/// The session's state, from the subject file's baselines when there is one.
-fn initial_state(args: &FeedbackArgs) -> anyhow::Result<(FeedbackState, Option<SubjectFile>)> {
-    let state = FeedbackState::new(
-        metric(args.scoring.metric),
-        args.scoring.baseline_steps,
-        args.scoring.target,
-    );
-    let Some(path) = args.subject.as_deref().filter(|p| p.exists()) else {
-        return Ok((state, None));
-    };
-    let file = SubjectFile::load(path)?;
-    Ok((state.with_baseline(file.baseline), Some(file)))
-}
-
 pub fn run(args: FeedbackArgs) -> anyhow::Result<()> {
     if !args.plain && std::io::stdout().is_terminal() {
         run_console(args)
@@ -93,56 +68,23 @@ fn excluded_summary(state: &FeedbackState) -> String {
     format!("excluded steps: {}", excluded.join(", "))
 }
 
-/// The session's steps.csv (`--steps-out`), each row flushed as its step arrives.
-struct StepsLog(std::io::BufWriter<std::fs::File>);
-
-impl StepsLog {
-    fn create(args: &FeedbackArgs) -> anyhow::Result<Option<StepsLog>> {
-        let Some(path) = &args.steps_out else {
-            return Ok(None);
-        };
-        let file = std::fs::File::create(path)
-            .with_context(|| format!("cannot create {}", path.display()))?;
-        let mut out = std::io::BufWriter::new(file);
-        let header = [
-            ("genu", format!("feedback {}", env!("CARGO_PKG_VERSION"))),
-            ("prefix", args.prefix.clone()),
-            (
-                "t_s",
-                "plate frame t_ns in seconds (CLOCK_MONOTONIC at acquisition)".to_string(),
-            ),
-        ];
-        csv::start_steps(&mut out, &header)?;
-        out.flush()?;
-        Ok(Some(StepsLog(out)))
-    }
-
-    fn write(log: &mut Option<StepsLog>, step: &StepEvent) -> anyhow::Result<()> {
-        if let Some(StepsLog(out)) = log {
-            csv::write_step(out, step, |ns| ns as f64 * 1e-9)?;
-            out.flush()?;
-        }
-        Ok(())
-    }
-}
-
 fn run_plain(args: FeedbackArgs) -> anyhow::Result<()> {
-    let session = Session::open(&args.prefix, "genu-feedback")?;
+    let session = Session::open(&args.live.prefix, "genu-feedback")?;
     let steps = session.inbox::<StepEvent>(16, 0)?;
-    let mut log = StepsLog::create(&args)?;
-    let (mut state, mut subject) = initial_state(&args)?;
+    let mut log = StepsLog::create(&args.live, "feedback")?;
+    let (mut state, mut subject) = live::initial_state(&args.live)?;
     let mut stdout = std::io::stdout().lock();
     writeln!(
         stdout,
         "feedback: {} per step, baseline {} clean steps per leg{}, target {:+} % against baseline",
         state.metric().name(),
-        args.scoring.baseline_steps,
+        args.live.scoring.baseline_steps,
         if subject.is_some() {
             " (from the subject file)"
         } else {
             ""
         },
-        args.scoring.target
+        args.live.scoring.target
     )?;
     let started = Instant::now();
     loop {
@@ -152,20 +94,14 @@ fn run_plain(args: FeedbackArgs) -> anyhow::Result<()> {
             if let Some(f) = state.on_step(&step) {
                 writeln!(stdout, "{}", line(&f, &state))?;
             }
-            if let Some(path) = &args.subject
+            if let Some(path) = &args.live.subject
                 && *state.baseline() != had_baseline
             {
-                let file = subject.get_or_insert_with(SubjectFile::default);
-                file.baseline = *state.baseline();
-                file.save(path)
-                    .with_context(|| "saving the baseline to the subject file")?;
+                live::save_subject(path, &mut subject, state.baseline(), None)?;
                 writeln!(stdout, "baseline saved to {}", path.display())?;
             }
         }
-        let done = args
-            .seconds
-            .is_some_and(|s| started.elapsed().as_secs_f64() >= s)
-            || session.interrupted();
+        let done = live::time_is_up(&args.live, started) || session.interrupted();
         if done {
             break;
         }
@@ -197,16 +133,15 @@ struct Console {
 impl Console {
     /// Writes the baselines to the subject file, if there is one, and says what happened.
     fn save(&mut self, args: &FeedbackArgs) {
-        let Some(path) = &args.subject else {
+        let Some(path) = &args.live.subject else {
             self.message = Some("no subject file: start with --subject FILE to save".into());
             return;
         };
-        let file = self.subject.get_or_insert_with(SubjectFile::default);
-        file.baseline = *self.state.baseline();
-        self.message = Some(match file.save(path) {
+        let saved = live::save_subject(path, &mut self.subject, self.state.baseline(), None);
+        self.message = Some(match saved {
             Ok(()) => format!("baseline saved to {}", path.display()),
             // The session goes on: the therapist can fix the path's directory and press s.
-            Err(e) => format!("not saved: {e}"),
+            Err(e) => format!("not saved: {e:#}"),
         });
     }
 
@@ -257,15 +192,15 @@ fn next_action(timeout: Duration) -> anyhow::Result<Option<Action>> {
 }
 
 fn run_console(args: FeedbackArgs) -> anyhow::Result<()> {
-    let session = Session::open(&args.prefix, "genu-feedback")?;
+    let session = Session::open(&args.live.prefix, "genu-feedback")?;
     let steps = session.inbox::<StepEvent>(16, 0)?;
     let status = session
         .inbox::<DaemonStatus>(4, 1)
         .context("cannot subscribe to status")?;
-    let (state, subject) = initial_state(&args)?;
+    let (state, subject) = live::initial_state(&args.live)?;
     let message = subject
         .as_ref()
-        .and(args.subject.as_ref())
+        .and(args.live.subject.as_ref())
         .map(|p| format!("baselines from {}", p.display()));
     let mut console = Console {
         state,
@@ -273,7 +208,7 @@ fn run_console(args: FeedbackArgs) -> anyhow::Result<()> {
         recent: RecentSteps::default(),
         legs: LegsShown::Both,
         message,
-        log: StepsLog::create(&args)?,
+        log: StepsLog::create(&args.live, "feedback")?,
     };
     // Raw mode and the alternate screen; ratatui's panic hook restores them on a panic.
     let mut terminal = ratatui::try_init().context("cannot set up the terminal")?;
@@ -318,7 +253,7 @@ fn console_loop(
                 console.recent.push(StepView::new(f, &step));
             }
             // As in --plain, a baseline captured in the session goes to the subject file.
-            if args.subject.is_some() && *console.state.baseline() != had_baseline {
+            if args.live.subject.is_some() && *console.state.baseline() != had_baseline {
                 console.save(args);
             }
         }
@@ -329,16 +264,13 @@ fn console_loop(
             &console.recent,
             console.legs,
             connection,
-            &args.prefix,
+            &args.live.prefix,
             console.message.clone(),
         );
         terminal
             .draw(|f| console::draw(&view, f))
             .context("drawing the console")?;
-        let done = args
-            .seconds
-            .is_some_and(|s| started.elapsed().as_secs_f64() >= s)
-            || session.interrupted();
+        let done = live::time_is_up(&args.live, started) || session.interrupted();
         if done {
             return Ok(());
         }

@@ -7,7 +7,7 @@ use genu_client::feedback::SubjectFile;
 use genu_client::report::{self, ReportSettings};
 
 use crate::cli::ReportArgs;
-use crate::command::feedback::metric;
+use crate::command::live::metric;
 
 pub fn run(args: ReportArgs) -> anyhow::Result<()> {
     let steps = report::read_steps(&args.steps)?;

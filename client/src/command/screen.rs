@@ -1,0 +1,138 @@
+//! `genu screen`: the patient screen. Serves the page (`genu_client::screen`) and keeps every
+//! connected browser current from genud's knee-load frames and steps.
+//!
+//! This is the imperative shell. The main thread is the IPC thread: it reads the ports, feeds
+//! the pure [`Screen`], and publishes a whole view to the [`Hub`] at display rate, and at
+//! once when a step arrives. The server's threads take views from the hub; a full browser
+//! channel drops its oldest view, so no browser can slow this loop or genud.
+
+use std::io::Write;
+use std::net::TcpListener;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+
+use genu_client::live::{Connection, LegsShown};
+use genu_client::screen::hub::Hub;
+use genu_client::screen::model::Screen;
+use genu_client::screen::server;
+use genu_schemas::ports::{IpcError, Session};
+use genu_schemas::services::Topic;
+use genu_schemas::{DaemonStatus, KneeLoadFrame, StepEvent};
+
+use super::live::{self, StepsLog};
+use crate::cli::{LegsArg, ScreenArgs};
+
+/// Views per second sent to browsers between steps: smooth for a trace, and a small fraction
+/// of what the knee-load stream carries (1–2 kHz).
+const VIEW_INTERVAL: Duration = Duration::from_millis(33);
+
+/// The longest the loop sleeps waiting for a knee-load frame, so views keep coming (and the
+/// badge keeps telling the truth) when genud is silent.
+const WAIT: Duration = Duration::from_millis(10);
+
+/// As deep as genud lets a subscriber queue: 1 s of knee-load frames at 1 kHz.
+const FRAMES_BUFFER: usize = Topic::KneeLoad.qos().max_buffer;
+
+fn legs(l: LegsArg) -> LegsShown {
+    match l {
+        LegsArg::Both => LegsShown::Both,
+        LegsArg::Right => LegsShown::Right,
+        LegsArg::Left => LegsShown::Left,
+    }
+}
+
+pub fn run(args: ScreenArgs) -> anyhow::Result<()> {
+    let listener = TcpListener::bind(args.listen).with_context(|| {
+        format!(
+            "cannot listen on {} (is another genu screen serving it? choose another with --listen ADDR:PORT)",
+            args.listen
+        )
+    })?;
+    let addr = listener.local_addr().context("the listening address")?;
+    let (state, mut subject) = live::initial_state(&args.live)?;
+    let mut screen = Screen::new(state, legs(args.legs));
+    if let Some(file) = &subject {
+        screen = screen.with_subject(file);
+    }
+    let session = Session::open(&args.live.prefix, "genu-screen")?;
+    let frames = session.inbox::<KneeLoadFrame>(FRAMES_BUFFER, 0)?;
+    let steps = session.inbox::<StepEvent>(16, 0)?;
+    let status = session
+        .inbox::<DaemonStatus>(4, 1)
+        .context("cannot subscribe to status")?;
+    let mut log = StepsLog::create(&args.live, "screen")?;
+    let hub = Arc::new(Hub::default());
+    server::spawn(listener, Arc::clone(&hub)).context("cannot start the server thread")?;
+
+    let mut stdout = std::io::stdout().lock();
+    writeln!(
+        stdout,
+        "genu screen: serving {} for prefix {}; Ctrl-C to stop",
+        server::url_of(addr),
+        args.live.prefix
+    )?;
+    if addr.ip().is_unspecified() {
+        writeln!(
+            stdout,
+            "genu screen: listening on every network of this machine: open it at this machine's address, port {}",
+            addr.port()
+        )?;
+    }
+    stdout.flush()?;
+
+    let started = Instant::now();
+    let mut last_status: Option<Instant> = None;
+    // No step yet counts from the start, so a daemon without data reads as stale.
+    let mut last_step = started;
+    let mut last_view: Option<Instant> = None;
+    let mut arrived: Vec<StepEvent> = Vec::with_capacity(16);
+    loop {
+        // Steps first, then frames: genud publishes a stance's frames before its step, so
+        // every step taken here finds its whole stance fed in.
+        arrived.clear();
+        while let Some(step) = steps.try_next()? {
+            arrived.push(step);
+        }
+        while let Some(frame) = frames.try_next()? {
+            screen.on_frame(&frame);
+        }
+        while status.try_next()?.is_some() {
+            last_status = Some(Instant::now());
+        }
+        for step in &arrived {
+            StepsLog::write(&mut log, step)?;
+            last_step = Instant::now();
+            let had_baseline = *screen.feedback().baseline();
+            screen.on_step(step);
+            if let Some(path) = &args.live.subject
+                && *screen.feedback().baseline() != had_baseline
+            {
+                live::save_subject(
+                    path,
+                    &mut subject,
+                    screen.feedback().baseline(),
+                    Some(screen.baseline_stance()),
+                )?;
+                writeln!(stdout, "genu screen: baseline saved to {}", path.display())?;
+            }
+        }
+        if !arrived.is_empty() || last_view.is_none_or(|t| t.elapsed() >= VIEW_INTERVAL) {
+            let connection =
+                Connection::from_ages(last_status.map(|t| t.elapsed()), last_step.elapsed());
+            let view = screen.view(connection, &args.live.prefix);
+            let json = serde_json::to_string(&view).context("serialising the view")?;
+            hub.publish(Arc::from(json));
+            last_view = Some(Instant::now());
+        }
+        if live::time_is_up(&args.live, started) || session.interrupted() {
+            return Ok(());
+        }
+        match frames.wait(WAIT) {
+            Ok(()) => {}
+            Err(IpcError::Interrupted) => return Ok(()),
+            Err(e) => return Err(e.into()),
+        }
+    }
+}
