@@ -108,6 +108,15 @@ pub struct SyntheticArgs {
     /// Synthetic: walk with a medial knee thrust in stance (KAM −20…40 %).
     #[arg(long)]
     pub medial_thrust: bool,
+    /// Synthetic, with --medial-thrust: walk normally for the first N stances (both legs
+    /// counted), a baseline for the feedback, then with the thrust.
+    #[arg(
+        long,
+        value_name = "N",
+        default_value_t = 0,
+        requires = "medial_thrust"
+    )]
+    pub thrust_after: u32,
     /// Synthetic: stop after N complete stances (both legs counted); default endless.
     #[arg(long, value_name = "N")]
     pub steps: Option<u32>,

@@ -1,4 +1,4 @@
-//! The patient console of `genu feedback`: a view-model built from [`FeedbackState`] and the
+//! The operator console of `genu feedback`: a view-model built from [`FeedbackState`] and the
 //! last steps, and a pure function that draws it with ratatui.
 //!
 //! Functional core: nothing here reads the clock, the terminal or IPC. The command's loop

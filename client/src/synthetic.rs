@@ -105,6 +105,9 @@ pub struct SyntheticConfig {
     /// Medial-thrust gait: the stance knee moves up to 1.5 cm (at 1.75 m) towards the midline.
     /// Forces are unchanged. Default false.
     pub medial_thrust: bool,
+    /// With `medial_thrust`: complete stances (both legs counted) of normal walking before
+    /// the thrust begins, as a retraining session's baseline. Default 0 (thrust throughout).
+    pub medial_thrust_after: u32,
     /// Measurement noise: force σ 2 N, COP σ 1 mm, free moment σ 0.1 N·m, joint centres
     /// σ 0.5 mm, segment orientation σ 0.2°, timestamp jitter. Default true. Clock offsets and
     /// drift stay without it: they belong to the seeded clocks, not to the measurement.
@@ -125,6 +128,7 @@ impl Default for SyntheticConfig {
             kinematics_rate_hz: 100.0,
             heading_rad: 0.0,
             medial_thrust: false,
+            medial_thrust_after: 0,
             noise: true,
             steps: None,
         }
@@ -166,6 +170,7 @@ impl SyntheticConfig {
                 0.0
             },
             medial_thrust: self.medial_thrust,
+            medial_thrust_after: self.medial_thrust_after,
             noise: self.noise,
             steps: self.steps,
         }
@@ -202,7 +207,9 @@ impl SyntheticGait {
             jitter(KINEMATICS_JITTER_S),
             &mut clock_rng,
         );
-        let model = GaitModel::new(&cfg);
+        let mut model = GaitModel::new(&cfg);
+        // A thrust that waits for its baseline stances starts as normal walking.
+        model.medial_thrust = cfg.medial_thrust && cfg.medial_thrust_after == 0;
         let end_s = match cfg.steps {
             Some(n) => model.timing.counted_toe_off_s(i64::from(n) - 1) + END_MARGIN_S,
             None => f64::INFINITY,
@@ -236,6 +243,12 @@ impl SyntheticGait {
         if plate_first {
             let (frame, t_s) = self.pending_plate.take()?;
             self.completed_stances = self.model.timing.completed_stances(t_s, self.cfg.steps);
+            if self.cfg.medial_thrust
+                && !self.model.medial_thrust
+                && self.completed_stances >= self.cfg.medial_thrust_after
+            {
+                self.model.medial_thrust = true;
+            }
             self.pending_plate = self.produce_plate_frame();
             Some(TrialSample::Plates(frame))
         } else {
@@ -1529,6 +1542,45 @@ mod tests {
                 };
                 let (a, b) = (peak(&normal), peak(&thrust));
                 assert!((a - b).abs() <= 0.01 * a, "{a} {b}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_thrust_after_n_stances_walks_normally_first() {
+        let normal = record(SyntheticConfig {
+            noise: false,
+            ..steps(12)
+        });
+        let later = record(SyntheticConfig {
+            noise: false,
+            medial_thrust: true,
+            medial_thrust_after: 6,
+            ..steps(12)
+        });
+        for leg in Leg::BOTH {
+            let peaks = |rec: &Recording| -> Vec<f64> {
+                stance_moments(rec, leg)
+                    .kam_peaks_nm
+                    .iter()
+                    .map(|p| p.0)
+                    .collect()
+            };
+            let (a, b) = (peaks(&normal), peaks(&later));
+            assert_eq!(a.len(), b.len());
+            // Six stances of both legs are three per leg: those are normal walking, the
+            // stance in progress at the switch is mixed, the rest are thrust.
+            for k in 0..3 {
+                assert!(
+                    (a[k] - b[k]).abs() < 1e-9 * a[k].abs().max(1.0),
+                    "{k}: {} {}",
+                    a[k],
+                    b[k]
+                );
+            }
+            for k in 4..a.len() {
+                let drop = 1.0 - b[k] / a[k];
+                assert!((0.2..=0.4).contains(&drop), "{k}: −{:.0} %", drop * 100.0);
             }
         }
     }

@@ -1,4 +1,4 @@
-//! `genu feedback`: on a terminal, the patient console (`genu_client::console`, drawn with
+//! `genu feedback`: on a terminal, the operator console (`genu_client::console`, drawn with
 //! ratatui); otherwise, or with `--plain`, one line per step: the chosen metric against the
 //! leg's baseline, whether the step meets the retraining target, the running success rate,
 //! and why a step was not scored.

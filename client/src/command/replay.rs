@@ -32,6 +32,7 @@ pub fn synthetic_config(a: &SyntheticArgs) -> anyhow::Result<SyntheticConfig> {
         kinematics_rate_hz: a.kinematics_rate_hz,
         heading_rad: a.heading_deg.to_radians(),
         medial_thrust: a.medial_thrust,
+        medial_thrust_after: a.thrust_after,
         steps: a.steps,
         ..SyntheticConfig::default()
     })

@@ -170,6 +170,58 @@ mod tests {
         assert!(out.starts_with("HTTP/1.1 400"), "{out}");
     }
 
+    /// Reads one stream's events until `last` arrives; returns how many it saw.
+    fn read_until(conn: TcpStream, last: &str) -> usize {
+        let mut seen = 0;
+        for line in BufReader::new(conn).lines() {
+            let line = line.unwrap();
+            if let Some(d) = line.strip_prefix("data: ") {
+                seen += 1;
+                if d.ends_with(last) {
+                    return seen;
+                }
+            }
+        }
+        panic!("the stream ended before {last}");
+    }
+
+    #[test]
+    fn a_stalled_browser_never_blocks_publishing_and_the_others_get_the_newest_view() {
+        let (addr, hub) = start();
+        // One browser asks for the stream and never reads: its socket buffers fill.
+        let mut stalled = TcpStream::connect(addr).unwrap();
+        stalled.write_all(b"GET /events HTTP/1.1\r\n\r\n").unwrap();
+        let mut reader = TcpStream::connect(addr).unwrap();
+        reader.write_all(b"GET /events HTTP/1.1\r\n\r\n").unwrap();
+        while hub.browsers() < 2 {
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        let reading = std::thread::spawn(move || read_until(reader, "#last"));
+        // 2000 views of 64 KiB: 128 MiB, far past what the stalled socket can buffer. If a
+        // publish waited for that browser, this loop would never end.
+        let filler = "x".repeat(64 * 1024);
+        for n in 0..2000 {
+            hub.publish(Arc::from(format!("{n} {filler}")));
+        }
+        hub.publish(Arc::from(format!("{filler} #last")));
+        let seen = reading.join().unwrap();
+        assert!(seen >= 1, "the reading browser got the last view");
+        assert!(
+            hub.dropped() > 0,
+            "the stalled browser's oldest views were dropped"
+        );
+        drop(stalled);
+    }
+
+    #[test]
+    fn a_wildcard_listen_address_is_served_on_the_loopback_too() {
+        let listener = TcpListener::bind("0.0.0.0:0").unwrap();
+        let port = listener.local_addr().unwrap().port();
+        spawn(listener, Arc::new(Hub::default())).unwrap();
+        let addr: SocketAddr = format!("127.0.0.1:{port}").parse().unwrap();
+        assert!(get(addr, "/").starts_with("HTTP/1.1 200 OK"));
+    }
+
     #[test]
     fn a_stream_gets_the_latest_view_then_each_new_one() {
         let (addr, hub) = start();
