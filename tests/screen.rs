@@ -163,11 +163,11 @@ fn headless_chromium_reads_a_pages_dom_and_screenshots_it() {
     );
 }
 
-/// Starts `genu screen` on a free port of the loopback and returns it with its page's URL,
+/// Starts `genu screen` on `listen` (port 0: a free one) and returns it with its page's URL,
 /// read from the line it prints once it serves.
-fn start_screen(d: &Domain, args: &[&str]) -> (Proc, String) {
+fn start_screen(d: &Domain, listen: &str, args: &[&str]) -> (Proc, String) {
     use std::io::BufRead;
-    let mut all = vec!["screen", "--listen", "127.0.0.1:0"];
+    let mut all = vec!["screen", "--listen", listen];
     all.extend_from_slice(args);
     let mut screen = d.genu(&all);
     let out = screen.child.as_mut().unwrap().stdout.take().unwrap();
@@ -243,6 +243,7 @@ fn the_patient_screen_shows_thrust_steps_on_target_and_follows_the_daemon() {
     let steps_csv = tmp.path("steps.csv");
     let (screen, url) = start_screen(
         &d,
+        "127.0.0.1:0",
         &[
             "--baseline-steps",
             "5",
@@ -341,6 +342,45 @@ fn the_patient_screen_shows_thrust_steps_on_target_and_follows_the_daemon() {
             .success()
     );
 
+    // A second browser, opened late, draws the session at once from its first view.
+    let second = browser.open(&url, (1280, 720));
+    wait_page(
+        &second,
+        &format!(
+            "Number(document.body.dataset.steps) == {}",
+            page_state(&page)["steps"]
+        ),
+        Duration::from_secs(10),
+        "a second browser shows the same steps",
+    );
+    drop(second);
+
+    // genu screen itself stops and comes back on the same address: the page says it lost
+    // the server, then reconnects by itself.
+    let out = screen.stop();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    wait_page(
+        &page,
+        "document.getElementById('badge').dataset.connection == 'offline'",
+        Duration::from_secs(10),
+        "the badge says no connection to genu screen once it stopped",
+    );
+    let address = url.trim_start_matches("http://").trim_end_matches('/');
+    let (screen, again) = start_screen(&d, address, &[]);
+    assert_eq!(again, url);
+    let back = Instant::now();
+    wait_page(
+        &page,
+        "document.getElementById('badge').dataset.connection != 'offline'",
+        Duration::from_secs(10),
+        "the page reconnects to a restarted genu screen",
+    );
+    let reconnected_after = back.elapsed();
+
     drop(page);
     drop(browser);
     let out = screen.stop();
@@ -359,7 +399,8 @@ fn the_patient_screen_shows_thrust_steps_on_target_and_follows_the_daemon() {
     );
     eprintln!(
         "screen e2e: no daemon shown {no_daemon_after:?} after the kill, alive {alive_after:?} \
-         after the restart, {logged} steps, {:?} in all; screenshots in {}",
+         after the restart, page reconnected {reconnected_after:?} after genu screen came back, \
+         {logged} steps, {:?} in all; screenshots in {}",
         start.elapsed(),
         shots.display()
     );
