@@ -46,6 +46,79 @@ pub enum BenchCommand {
     /// Static-optimisation solvers on every stance frame of a real trial, in one run: warm
     /// and cold active set, Clarabel reused and fresh, and the whole frame.
     Qp(BenchQpArgs),
+    /// End-to-end latency and loss, publisher → genud → subscribers, with real processes: a
+    /// synthetic publisher at the rate, genud, and N subscribers (the first a recorder, the
+    /// others displays).
+    Ipc(BenchIpcArgs),
+    /// One subscriber of `genu bench ipc` (started by it): measures every knee-load frame
+    /// until the stream has been idle, then prints its summary as JSON.
+    #[command(hide = true)]
+    IpcSubscriber(BenchIpcSubscriberArgs),
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum WaitArg {
+    Event,
+    Spin,
+    Hybrid,
+}
+
+impl WaitArg {
+    /// The name genud's `--wait` takes.
+    pub fn name(self) -> &'static str {
+        match self {
+            WaitArg::Event => "event",
+            WaitArg::Spin => "spin",
+            WaitArg::Hybrid => "hybrid",
+        }
+    }
+}
+
+#[derive(Debug, Args)]
+pub struct BenchIpcArgs {
+    /// How long the publisher sends, s.
+    #[arg(long, default_value_t = 10.0)]
+    pub seconds: f64,
+    /// Plate frames per second (100–20 000).
+    #[arg(long, value_name = "HZ", default_value_t = 1000.0)]
+    pub rate: f64,
+    /// genud's wait strategy.
+    #[arg(long, value_enum, default_value_t = WaitArg::Event)]
+    pub wait: WaitArg,
+    /// Subscribers of P/knee_load (1–12): the first a recorder with the deepest queue, the
+    /// others displays with `--display-buffer`.
+    #[arg(long, value_name = "N", default_value_t = 1)]
+    pub subscribers: usize,
+    /// Queue depth of each display subscriber, frames (the recorder's is 1024).
+    #[arg(long, value_name = "N", default_value_t = 256)]
+    pub display_buffer: usize,
+    /// One JSON object on stdout. Keys: wait, rate_hz, seconds, subscribers, frames_sent,
+    /// frames_received (the fewest any subscriber received), lost (summed over subscribers),
+    /// p50_us, p99_us, p999_us, max_us (acquisition stamp → subscriber, the worst subscriber
+    /// per percentile), publish_p50_us, publish_p99_us, publish_max_us (genud's publish →
+    /// subscriber), daemon_p99_us (genud's receive → publish since it started),
+    /// daemon_p50_us and daemon_p999_us (the median of its 1 s windows),
+    /// publisher_max_late_us, genud counters (frames_in, frames_out, gaps, outliers,
+    /// deadline_misses), genud's RSS (rss_start_kb, rss_warm_kb a fifth into the run,
+    /// rss_end_kb, rss_max_kb) and per_subscriber (role, buffer, lost, received, latencies).
+    #[arg(long)]
+    pub json: bool,
+    /// Domain prefix (default: a private one per run, so it never disturbs a running genud).
+    #[arg(long, value_name = "P")]
+    pub prefix: Option<String>,
+}
+
+#[derive(Debug, Args)]
+pub struct BenchIpcSubscriberArgs {
+    /// Queue depth, frames.
+    #[arg(long, value_name = "N")]
+    pub buffer: usize,
+    /// End once no frame arrived for this long after the first, s.
+    #[arg(long, value_name = "S", default_value_t = 1.0)]
+    pub idle_s: f64,
+    /// Domain prefix.
+    #[arg(long, value_name = "P")]
+    pub prefix: String,
 }
 
 #[derive(Debug, Args)]

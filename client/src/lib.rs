@@ -9,6 +9,7 @@ pub mod calibration;
 pub mod console;
 pub mod csv;
 pub mod feedback;
+pub mod latency;
 pub mod live;
 pub mod recording;
 pub mod replay;

@@ -21,6 +21,10 @@ fn main() -> ExitCode {
         cli::Command::Status(a) => command::status::run(a),
         cli::Command::Analyze(a) => command::analyze::run(a),
         cli::Command::Bench(cli::BenchCommand::Qp(a)) => command::bench::run(a),
+        cli::Command::Bench(cli::BenchCommand::Ipc(a)) => command::bench_ipc::run(a),
+        cli::Command::Bench(cli::BenchCommand::IpcSubscriber(a)) => {
+            command::bench_ipc::run_subscriber(a)
+        }
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

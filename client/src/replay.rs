@@ -77,6 +77,8 @@ pub struct ReplayStats {
     pub kinematics_sent: u64,
     /// Largest lateness of a send against its schedule, ns.
     pub max_late_ns: u64,
+    /// True when SIGINT/SIGTERM ended the replay before its samples did.
+    pub interrupted: bool,
 }
 
 /// Publisher ports of a replay.
@@ -95,8 +97,9 @@ impl ReplayPorts {
     }
 }
 
-/// Publishes `samples` until they end or SIGINT/SIGTERM. `progress` is called about once a
-/// second with the totals so far and the trial time reached, s.
+/// Publishes `samples` until they end or SIGINT/SIGTERM (then `interrupted`, with the totals
+/// sent). `progress` is called about once a second with the totals so far and the trial time
+/// reached, s.
 pub fn replay(
     session: &Session,
     ports: &ReplayPorts,
@@ -117,7 +120,10 @@ pub fn replay(
             // Sleep most of the gap, then spin the last stretch: nanosleep overshoots by
             // tens of µs, which at 1–2 kHz is a visible share of the period.
             if wait > 200_000 {
-                session.sleep(Duration::from_nanos(wait - 150_000))?;
+                if interrupted(session.sleep(Duration::from_nanos(wait - 150_000)))? {
+                    stats.interrupted = true;
+                    return Ok(stats);
+                }
                 last_check = monotonic_ns();
             }
             while monotonic_ns() < due {
@@ -128,7 +134,10 @@ pub fn replay(
         }
         let now = monotonic_ns();
         if now - last_check > 50_000_000 {
-            session.sleep(Duration::ZERO)?;
+            if interrupted(session.sleep(Duration::ZERO))? {
+                stats.interrupted = true;
+                return Ok(stats);
+            }
             last_check = now;
         }
         match sample {
@@ -149,6 +158,15 @@ pub fn replay(
         }
     }
     Ok(stats)
+}
+
+/// True when a sleep was cut short by SIGINT/SIGTERM; other errors pass on.
+fn interrupted(slept: Result<(), IpcError>) -> Result<bool, IpcError> {
+    match slept {
+        Ok(()) => Ok(false),
+        Err(IpcError::Interrupted) => Ok(true),
+        Err(e) => Err(e),
+    }
 }
 
 /// Repeats a trial forever: each pass continues the previous one's time axis (one plate

@@ -138,6 +138,9 @@ pub fn run(args: ReplayArgs) -> anyhow::Result<()> {
     }
     match result {
         Ok(s) => {
+            if s.interrupted {
+                eprintln!("replay: interrupted");
+            }
             eprintln!(
                 "replay: sent {} plate frames and {} kinematics frames (max lateness {:.2} ms)",
                 s.plates_sent,

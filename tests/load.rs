@@ -1,0 +1,45 @@
+//! Load: 10 kHz plate input with 8 subscribers of P/knee_load (1 recorder, 7 displays with
+//! shallow queues) for 10 s, through `genu bench ipc`: every seq reaches every subscriber and
+//! genud's memory stays flat. Its own test binary, so nothing else runs beside it. The 60 s
+//! run is a benchmark (README, Performance), not a test.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+mod util;
+
+use std::process::Command;
+
+#[test]
+fn ten_khz_to_eight_subscribers_loses_nothing_and_genud_memory_stays_flat() {
+    let d = util::Domain::new("load");
+    let out = Command::new(util::bin("genu"))
+        .args(["bench", "ipc", "--seconds", "10", "--rate", "10000"])
+        .args(["--subscribers", "8", "--json", "--prefix", &d.prefix])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "genu bench ipc failed: {stderr}");
+    let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    eprintln!("{r}");
+    let n = |k: &str| r[k].as_u64().unwrap_or_else(|| panic!("no {k} in {r}"));
+    let sent = n("frames_sent");
+    assert!(sent >= 95_000, "10 s at 10 kHz sent only {sent}");
+    // genud published one frame per input frame, and each subscriber got every one.
+    assert_eq!(n("frames_in"), sent, "{r}");
+    assert_eq!(n("frames_out"), sent, "{r}");
+    for s in r["per_subscriber"].as_array().unwrap() {
+        assert_eq!(s["lost"], 0, "a subscriber lost frames: {s}");
+        assert_eq!(s["received"].as_u64().unwrap(), sent, "{s}");
+        assert_eq!(s["out_of_order"], 0, "{s}");
+    }
+    assert_eq!(r["per_subscriber"].as_array().unwrap().len(), 8);
+    // Flat: after warm-up genud's resident set grows by less than 1 MiB over 8 s of
+    // 10 kHz (80 000 frames; a leak of one allocation per frame would show as several MiB).
+    let (warm, end) = (n("rss_warm_kb"), n("rss_end_kb"));
+    assert!(
+        end <= warm + 1024,
+        "genud RSS {warm} kB warm → {end} kB at the end"
+    );
+    // Every process of the run stopped cleanly.
+    d.assert_clean();
+}
