@@ -182,13 +182,15 @@ mod tests {
 
     #[test]
     fn a_stamp_after_the_receive_time_counts_as_no_latency_and_repeats_are_counted() {
+        let mut early = LatencyTally::new().unwrap();
+        early.record(&frame(5, 2_000, 2_000), 1_000);
+        assert!(early.summary().from_acquisition.max_us <= 0.002);
         let mut t = LatencyTally::new().unwrap();
-        t.record(&frame(5, 2_000, 2_000), 1_000);
+        t.record(&frame(5, 2_000, 2_000), 3_000);
         t.record(&frame(5, 2_000, 2_000), 3_000);
         t.record(&frame(4, 2_000, 2_000), 3_000);
         let s = t.summary();
-        assert_eq!(s.out_of_order, 2);
-        assert!(s.from_acquisition.p50_us <= 0.002);
+        assert_eq!((s.received, s.out_of_order), (3, 2));
         assert_eq!(LatencyTally::new().unwrap().summary().received, 0);
     }
 
