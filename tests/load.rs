@@ -1,7 +1,8 @@
 //! Load: 10 kHz plate input with 8 subscribers of P/knee_load (1 recorder, 7 displays with
 //! shallow queues) for 10 s, through `genu bench ipc`: every seq reaches every subscriber and
-//! genud's memory stays flat. Its own test binary, so nothing else runs beside it. The 60 s
-//! run is a benchmark (README, Performance), not a test.
+//! genud's memory stays flat. Its own test binary, so nothing else runs beside it, and it runs
+//! the release binaries: the claim is the product's, and a debug publisher cannot keep 10 kHz.
+//! The 60 s run is a benchmark (README, Performance), not a test.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
@@ -12,7 +13,7 @@ use std::process::Command;
 #[test]
 fn ten_khz_to_eight_subscribers_loses_nothing_and_genud_memory_stays_flat() {
     let d = util::Domain::new("load");
-    let out = Command::new(util::bin("genu"))
+    let out = Command::new(util::release_bin("genu"))
         .args(["bench", "ipc", "--seconds", "10", "--rate", "10000"])
         .args(["--subscribers", "8", "--json", "--prefix", &d.prefix])
         .output()

@@ -50,6 +50,10 @@ pub enum BenchCommand {
     /// synthetic publisher at the rate, genud, and N subscribers (the first a recorder, the
     /// others displays).
     Ipc(BenchIpcArgs),
+    /// Feedback delay: how long after a force step and a pose step (injected in signal time
+    /// through the pipeline) the published medial force makes half of its change, filters
+    /// included.
+    Delay(BenchDelayArgs),
     /// One subscriber of `genu bench ipc` (started by it): measures every knee-load frame
     /// until the stream has been idle, then prints its summary as JSON.
     #[command(hide = true)]
@@ -89,6 +93,10 @@ pub struct BenchIpcArgs {
     /// others displays with `--display-buffer`.
     #[arg(long, value_name = "N", default_value_t = 1)]
     pub subscribers: usize,
+    /// genud's configuration (e.g. a `[realtime]` table pinning its hot thread or giving it
+    /// SCHED_FIFO); `--wait` overrides its `[ipc] wait`.
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
     /// Queue depth of each display subscriber, frames (the recorder's is 1024).
     #[arg(long, value_name = "N", default_value_t = 256)]
     pub display_buffer: usize,
@@ -106,6 +114,18 @@ pub struct BenchIpcArgs {
     /// Domain prefix (default: a private one per run, so it never disturbs a running genud).
     #[arg(long, value_name = "P")]
     pub prefix: Option<String>,
+}
+
+#[derive(Debug, Args)]
+pub struct BenchDelayArgs {
+    /// genud configuration whose `[signals]` conditioning to measure (default: the defaults).
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// One JSON object: grf_cutoff_hz, kinematics_cutoff_hz, force_step and pose_step, each
+    /// with before_n, after_n, delay_ms (mean over the event's phase against the sampling)
+    /// and worst_delay_ms.
+    #[arg(long)]
+    pub json: bool,
 }
 
 #[derive(Debug, Args)]

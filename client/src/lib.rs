@@ -8,6 +8,7 @@ pub mod analysis;
 pub mod calibration;
 pub mod console;
 pub mod csv;
+pub mod delay;
 pub mod feedback;
 pub mod latency;
 pub mod live;

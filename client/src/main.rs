@@ -22,6 +22,7 @@ fn main() -> ExitCode {
         cli::Command::Analyze(a) => command::analyze::run(a),
         cli::Command::Bench(cli::BenchCommand::Qp(a)) => command::bench::run(a),
         cli::Command::Bench(cli::BenchCommand::Ipc(a)) => command::bench_ipc::run(a),
+        cli::Command::Bench(cli::BenchCommand::Delay(a)) => command::bench_delay::run(a),
         cli::Command::Bench(cli::BenchCommand::IpcSubscriber(a)) => {
             command::bench_ipc::run_subscriber(a)
         }

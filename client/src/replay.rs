@@ -37,6 +37,15 @@ impl TrialSample {
     }
 }
 
+/// How long before a frame is due the replay stops sleeping and spins, ns: nanosleep
+/// overshoots by tens of µs on a VM, which at 1–2 kHz is a visible share of the period.
+const SPIN_NS: u64 = 150_000;
+
+/// The same for gaps under 200 µs (plates at 5–10 kHz): spinning 150 µs of every 100 µs
+/// period would hold a whole core, and genud with its subscribers would fall behind on the
+/// other (at 10 kHz to 8 subscribers, 3–4 % of the frames overflowed genud's queue in 60 s).
+const SHORT_GAP_SPIN_NS: u64 = 60_000;
+
 /// When to send each frame.
 #[derive(Debug, Clone, Copy)]
 pub struct Pacer {
@@ -117,10 +126,14 @@ pub fn replay(
         let now = monotonic_ns();
         if due > now {
             let wait = due - now;
-            // Sleep most of the gap, then spin the last stretch: nanosleep overshoots by
-            // tens of µs, which at 1–2 kHz is a visible share of the period.
-            if wait > 200_000 {
-                if interrupted(session.sleep(Duration::from_nanos(wait - 150_000)))? {
+            // Sleep most of the gap, then spin the last stretch.
+            let spin = if wait > 200_000 {
+                SPIN_NS
+            } else {
+                SHORT_GAP_SPIN_NS
+            };
+            if wait > spin + 20_000 {
+                if interrupted(session.sleep(Duration::from_nanos(wait - spin)))? {
                     stats.interrupted = true;
                     return Ok(stats);
                 }

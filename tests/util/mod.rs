@@ -43,6 +43,35 @@ fn build_binaries() {
     });
 }
 
+/// Path of a workspace binary built in the release profile, for tests whose claim is about
+/// the product's speed (the 10 kHz load test): built once per test process.
+pub fn release_bin(name: &str) -> PathBuf {
+    static BUILD: Once = Once::new();
+    BUILD.call_once(|| {
+        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+        let status = Command::new(cargo)
+            .args([
+                "build",
+                "--quiet",
+                "--release",
+                "-p",
+                "genu-daemon",
+                "-p",
+                "genu-client",
+            ])
+            .arg("--bins")
+            .status()
+            .expect("cannot run cargo build --release for the binaries");
+        assert!(status.success(), "building genud and genu (release) failed");
+    });
+    let exe = std::env::current_exe().unwrap();
+    // target/<profile>/deps/<test> → target/release/<name>
+    let target = exe.parent().unwrap().parent().unwrap().parent().unwrap();
+    let path = target.join("release").join(name);
+    assert!(path.exists(), "{} missing", path.display());
+    path
+}
+
 /// Path of a workspace binary (`genud` or `genu`).
 pub fn bin(name: &str) -> PathBuf {
     build_binaries();

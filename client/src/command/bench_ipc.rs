@@ -209,12 +209,14 @@ pub fn run(args: BenchIpcArgs) -> anyhow::Result<()> {
         .inbox::<DaemonStatus>(4, 1)
         .context("cannot subscribe to status")?;
 
+    let mut genud_cmd = Command::new(&genud_bin);
+    genud_cmd.args(["--prefix", &prefix, "--wait", args.wait.name()]);
+    if let Some(config) = &args.config {
+        genud_cmd.arg("--config").arg(config);
+    }
     let mut genud = Spawned::start(
         "genud",
-        Command::new(&genud_bin)
-            .args(["--prefix", &prefix, "--wait", args.wait.name()])
-            .env("GENU_LOG", "error")
-            .stdout(Stdio::null()),
+        genud_cmd.env("GENU_LOG", "error").stdout(Stdio::null()),
     )?;
     if status
         .next_within(&session, Duration::from_secs(20))?

@@ -2,6 +2,7 @@
 
 pub mod analyze;
 pub mod bench;
+pub mod bench_delay;
 pub mod bench_ipc;
 pub mod demo;
 pub mod feedback;
