@@ -13,7 +13,9 @@ use ratatui::widgets::{Block, Paragraph};
 
 use genu_schemas::Leg;
 
-use crate::feedback::{Exclusion, FeedbackState, Metric, SUCCESS_WINDOW, StepFeedback, Verdict};
+use crate::feedback::{
+    Exclusion, FeedbackState, Metric, SUCCESS_WINDOW, StepFeedback, Verdict, reaches_target,
+};
 pub use crate::live::{Connection, LegsShown, RecentSteps, StepView};
 
 /// Steps per leg each strip shows.
@@ -120,12 +122,7 @@ impl ConsoleView {
 
     /// True when a step `pct_of_baseline` % of baseline is on target.
     fn in_band(&self, pct_of_baseline: f64) -> bool {
-        let change_pct = pct_of_baseline - 100.0;
-        if self.target_change_pct <= 0.0 {
-            change_pct <= self.target_change_pct
-        } else {
-            change_pct >= self.target_change_pct
-        }
+        reaches_target(self.target_change_pct, pct_of_baseline - 100.0)
     }
 }
 

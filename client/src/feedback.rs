@@ -22,6 +22,16 @@ use crate::stance::STANCE_POINTS;
 /// Scored steps per leg the running success rate covers.
 pub const SUCCESS_WINDOW: usize = 10;
 
+/// True when a step's `change_pct` against baseline reaches a signed target: at or below it
+/// for a reduction (≤ 0), at or above it for an increase.
+pub fn reaches_target(target_change_pct: f64, change_pct: f64) -> bool {
+    if target_change_pct <= 0.0 {
+        change_pct <= target_change_pct
+    } else {
+        change_pct >= target_change_pct
+    }
+}
+
 /// Which per-step number is fed back.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Metric {
@@ -564,11 +574,7 @@ impl FeedbackState {
 
     /// True when `change_pct` reaches the target (in the target's direction).
     pub fn meets_target(&self, change_pct: f64) -> bool {
-        if self.target_change_pct <= 0.0 {
-            change_pct <= self.target_change_pct
-        } else {
-            change_pct >= self.target_change_pct
-        }
+        reaches_target(self.target_change_pct, change_pct)
     }
 
     /// Takes one step. `None` for a step of no known leg.

@@ -12,7 +12,7 @@
 //! subscriber figure and genud's receive → publish figure split the rest.
 
 use std::io::{BufRead, BufReader, Read, Write};
-use std::path::PathBuf;
+use std::path::Path;
 use std::process::{Child, ChildStdout, Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -83,20 +83,6 @@ impl Drop for Spawned {
             let _ = self.child.wait();
         }
     }
-}
-
-/// A binary installed beside this one (genud, or genu itself).
-fn sibling(name: &str) -> anyhow::Result<PathBuf> {
-    let exe = std::env::current_exe().context("cannot find the genu binary's path")?;
-    let path = exe.with_file_name(name);
-    if !path.exists() {
-        bail!(
-            "{} not found beside {}: build the workspace (cargo build --release --workspace)",
-            path.display(),
-            exe.display()
-        );
-    }
-    Ok(path)
 }
 
 /// genud's resident set, kB, from /proc.
@@ -172,7 +158,7 @@ fn check(args: &BenchIpcArgs) -> anyhow::Result<()> {
 
 /// Starts a subscriber and waits until it says it is subscribed.
 fn start_subscriber(
-    genu: &PathBuf,
+    genu: &Path,
     prefix: &str,
     buffer: usize,
 ) -> anyhow::Result<(Spawned, BufReader<ChildStdout>)> {
@@ -203,7 +189,8 @@ pub fn run(args: BenchIpcArgs) -> anyhow::Result<()> {
         .prefix
         .clone()
         .unwrap_or_else(|| format!("genu-bench-ipc-{}", std::process::id()));
-    let (genud_bin, genu_bin) = (sibling("genud")?, sibling("genu")?);
+    let genud_bin = super::demo::genud_path()?;
+    let genu_bin = std::env::current_exe().context("cannot find the genu binary's path")?;
     let session = Session::open(&prefix, "genu-bench-ipc")?;
     let status = session
         .inbox::<DaemonStatus>(4, 1)

@@ -51,11 +51,13 @@ pub fn run(args: ScreenArgs) -> anyhow::Result<()> {
         )
     })?;
     let addr = listener.local_addr().context("the listening address")?;
+    // The subject file's baselines are in `state` already; its baseline stances go here.
     let (state, mut subject) = live::initial_state(&args.live)?;
-    let mut screen = Screen::new(state, legs(args.legs));
-    if let Some(file) = &subject {
-        screen = screen.with_subject(file);
-    }
+    let stance = subject
+        .as_ref()
+        .map(|f| f.stance.clone())
+        .unwrap_or_default();
+    let mut screen = Screen::new(state, legs(args.legs)).with_baseline_stance(stance);
     let session = Session::open(&args.live.prefix, "genu-screen")?;
     let frames = session.inbox::<KneeLoadFrame>(FRAMES_BUFFER, 0)?;
     let steps = session.inbox::<StepEvent>(16, 0)?;

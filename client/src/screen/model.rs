@@ -13,9 +13,7 @@ use serde::Serialize;
 
 use genu_schemas::{KneeLoadFrame, Leg, StepEvent};
 
-use crate::feedback::{
-    BaselineStance, Exclusion, FeedbackState, StepFeedback, SubjectFile, Verdict,
-};
+use crate::feedback::{BaselineStance, Exclusion, FeedbackState, StepFeedback, Verdict};
 use crate::live::{Connection, LegsShown, RECENT_STEPS, RecentSteps, StepView};
 use crate::stance::{self, Resampled, StanceSample};
 
@@ -132,10 +130,10 @@ impl Screen {
         }
     }
 
-    /// Starts from a subject file's baselines and baseline stances.
-    pub fn with_subject(mut self, subject: &SubjectFile) -> Screen {
-        self.feedback = self.feedback.with_baseline(subject.baseline);
-        self.stance = subject.stance.clone();
+    /// Starts from saved baseline stances (a subject file's; its baselines go to the
+    /// [`FeedbackState`] this screen is made with).
+    pub fn with_baseline_stance(mut self, stance: [Option<BaselineStance>; 2]) -> Screen {
+        self.stance = stance;
         self
     }
 
