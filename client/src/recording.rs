@@ -545,7 +545,7 @@ impl RawMarkerSet {
 }
 
 /// Marker-set presets shipped with genu.
-pub const PRESETS: [(&str, &str); 3] = [
+pub const PRESETS: [(&str, &str); 4] = [
     (
         "opensim-subject01",
         include_str!("../markersets/opensim-subject01.toml"),
@@ -557,6 +557,10 @@ pub const PRESETS: [(&str, &str); 3] = [
     (
         "plug-in-gait",
         include_str!("../markersets/plug-in-gait.toml"),
+    ),
+    (
+        "nih-knee-loads",
+        include_str!("../markersets/nih-knee-loads.toml"),
     ),
 ];
 
