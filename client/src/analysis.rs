@@ -72,6 +72,42 @@ pub fn analyze_with(
 }
 
 impl Analysis {
+    /// Why `leg` has no step, in words a user can act on; for a leg with steps, an empty
+    /// string. A step needs a heel strike genu saw (the leg unloaded, then loaded) and the
+    /// toe-off that ends it (docs/signals.md).
+    pub fn no_step_reason(&self, leg: Leg) -> String {
+        if self.steps.iter().any(|s| s.leg as usize == leg.index()) {
+            return String::new();
+        }
+        let stance: Vec<(f64, bool)> = self
+            .frames
+            .iter()
+            .map(|f| (self.time_s(f.t_source_ns), f.legs[leg.index()].stance != 0))
+            .collect();
+        let Some(&(first_s, loaded_at_start)) = stance.first() else {
+            return "the recording has no plate frames".to_string();
+        };
+        let last_s = stance.last().map_or(first_s, |s| s.0);
+        let heel_strike = stance
+            .windows(2)
+            .find(|w| !w[0].1 && w[1].1)
+            .map(|w| w[1].0);
+        match (heel_strike, loaded_at_start) {
+            (None, false) => "no plate ever loaded it; check the manifest's `[plates] mapping` \
+                              (with \"auto\", a plate goes to the foot nearest it)"
+                .to_string(),
+            (None, true) => format!(
+                "it is already loaded in the first plate frame ({first_s:.3} s), so genu never \
+                 saw its heel strike and counts no stance; the recording (or a cropped TRC/MOT) \
+                 must begin before foot strike"
+            ),
+            (Some(t), _) => format!(
+                "its stance from {t:.3} s has no toe-off before the recording ends at \
+                 {last_s:.3} s, or was cut by a gap in the data (see the frames' quality)"
+            ),
+        }
+    }
+
     /// Recording time, s, of a stream time stamp.
     pub fn time_s(&self, t_ns: u64) -> f64 {
         self.time_origin_s + t_ns as f64 * 1e-9

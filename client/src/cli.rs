@@ -48,6 +48,9 @@ pub enum Command {
     Radiograph(RadiographArgs),
     /// Run the pipeline offline on a recording: DIR/frames.csv, DIR/steps.csv, DIR/frames.sto.
     Analyze(AnalyzeArgs),
+    /// Compare a recording's medial, lateral and total contact force with a reference (an
+    /// instrumented implant, or another model's joint reaction) over the leg's stance.
+    Validate(ValidateArgs),
     /// Benchmarks.
     #[command(subcommand)]
     Bench(BenchCommand),
@@ -193,6 +196,68 @@ pub struct AnalyzeArgs {
     /// genud configuration to analyse with (the manifest's subject and plate mapping apply on top).
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
+    /// Read the manifest's data files from DIR instead of beside the manifest (for data
+    /// kept apart from the manifest, e.g. under a licence that keeps it out of a repository).
+    #[arg(long, value_name = "DIR")]
+    pub data_dir: Option<PathBuf>,
+}
+
+#[derive(Debug, Args)]
+pub struct ValidateArgs {
+    /// Trial manifest (TRIAL.toml).
+    pub trial: PathBuf,
+    /// The reference forces: a CSV with a header line (after any `#` lines).
+    #[arg(long, value_name = "REF.csv")]
+    pub reference: PathBuf,
+    /// The leg the reference measures (default: the only leg whose steps it covers).
+    #[arg(long, value_enum)]
+    pub leg: Option<LegArg>,
+    /// genud configuration to analyse with (the manifest's subject and plate mapping apply on top).
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Read the manifest's data files from DIR instead of beside the manifest.
+    #[arg(long, value_name = "DIR")]
+    pub data_dir: Option<PathBuf>,
+    /// Search lags of up to ± this many ms for the best alignment of each curve (0: none).
+    #[arg(long, value_name = "MS", default_value_t = 50.0)]
+    pub lag_search: f64,
+    /// Draw genu and the reference over the stance, with the envelope, to this PNG.
+    #[arg(long, value_name = "out.png")]
+    pub plot: Option<PathBuf>,
+    /// The PNG's size, px.
+    #[arg(long, value_name = "WxH", default_value = "1400x1400", value_parser = genu_client::report::parse_size)]
+    pub size: (u32, u32),
+    /// One JSON object on stdout instead of the table (format "genu-validation/1").
+    #[arg(long)]
+    pub json: bool,
+    /// The reference's time column, s on the trial's own clock.
+    #[arg(long, value_name = "NAME", default_value = "time_c3d_s")]
+    pub time_column: String,
+    /// The reference's medial force column, N.
+    #[arg(long, value_name = "NAME", default_value = "medial_N")]
+    pub medial_column: String,
+    /// The reference's lateral force column, N.
+    #[arg(long, value_name = "NAME", default_value = "lateral_N")]
+    pub lateral_column: String,
+    /// The reference's total force column, N; `-` takes medial + lateral.
+    #[arg(long, value_name = "NAME", default_value = "medial_plus_lateral_N")]
+    pub total_column: String,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum LegArg {
+    Right,
+    Left,
+}
+
+impl LegArg {
+    /// The leg.
+    pub fn leg(self) -> genu_schemas::Leg {
+        match self {
+            LegArg::Right => genu_schemas::Leg::Right,
+            LegArg::Left => genu_schemas::Leg::Left,
+        }
+    }
 }
 
 #[derive(Debug, Args)]

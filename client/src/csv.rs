@@ -2,9 +2,13 @@
 //! `steps.csv` (one row per stance). `genu record` and `genu analyze` both write them here,
 //! so a recording and an offline analysis of the same trial can be diffed directly.
 //!
-//! Owns column order and number formatting; takes an `io::Write`.
+//! Owns column order and number formatting; takes an `io::Write`. Also owns reading such
+//! files back ([`CsvTable`]): a header line after `#` lines, columns found by name, and errors
+//! that name the file, line and column.
 
+use std::collections::HashMap;
 use std::io::{self, Write};
+use std::str::FromStr;
 
 use genu_schemas::{KneeLoadFrame, Leg, StepEvent};
 
@@ -89,6 +93,175 @@ pub fn write_step(
         bw(s.peak1_medial_n),
         bw(s.peak2_medial_n),
     )
+}
+
+/// Why a CSV file could not be read as a table.
+#[derive(Debug, thiserror::Error)]
+pub enum CsvError {
+    /// No column header line after the `#` lines.
+    #[error("{path}: no column header line (expected {expected})")]
+    NoHeader {
+        /// The file.
+        path: String,
+        /// The columns expected.
+        expected: String,
+    },
+    /// The header lacks a column the reader needs.
+    #[error("{path}:{line}: no column `{column}` in the header{hint}")]
+    MissingColumn {
+        /// The file.
+        path: String,
+        /// The header's line, from 1.
+        line: usize,
+        /// The column.
+        column: String,
+        /// What the header has, or how to name another column; may be empty.
+        hint: String,
+    },
+    /// A row has a different number of fields than the header.
+    #[error("{path}:{line}: {found} fields, the header has {expected}")]
+    FieldCount {
+        /// The file.
+        path: String,
+        /// The line, from 1.
+        line: usize,
+        /// Fields in the row.
+        found: usize,
+        /// Fields in the header.
+        expected: usize,
+    },
+    /// A field does not parse.
+    #[error("{path}:{line}: column {column} (`{column_name}`): {message}")]
+    Field {
+        /// The file.
+        path: String,
+        /// The line, from 1.
+        line: usize,
+        /// The column, from 1.
+        column: usize,
+        /// The column's name.
+        column_name: String,
+        /// What is wrong.
+        message: String,
+    },
+}
+
+/// A parsed CSV table: column index by name, and the data rows with their line numbers.
+#[derive(Debug)]
+pub struct CsvTable<'a> {
+    path: &'a str,
+    header_line: usize,
+    names: Vec<&'a str>,
+    columns: HashMap<&'a str, usize>,
+    width: usize,
+    /// The data rows with their line numbers (from 1), fields trimmed.
+    pub rows: Vec<(usize, Vec<&'a str>)>,
+}
+
+/// A column of a [`CsvTable`], found by name.
+#[derive(Debug, Clone, Copy)]
+pub struct Column<'n> {
+    name: &'n str,
+    index: usize,
+}
+
+impl<'a> CsvTable<'a> {
+    /// Skips `# key: value` and blank lines; the first other line is the header. `expected`
+    /// describes the columns for the error when there is no header.
+    pub fn parse(text: &'a str, path: &'a str, expected: &str) -> Result<Self, CsvError> {
+        let mut lines = text
+            .lines()
+            .enumerate()
+            .map(|(i, l)| (i + 1, l.trim_end_matches('\r')))
+            .filter(|(_, l)| !l.trim().is_empty() && !l.starts_with('#'));
+        let Some((header_line, header)) = lines.next() else {
+            return Err(CsvError::NoHeader {
+                path: path.to_string(),
+                expected: expected.to_string(),
+            });
+        };
+        let names: Vec<&str> = header.split(',').map(str::trim).collect();
+        let columns = names.iter().enumerate().map(|(i, n)| (*n, i)).collect();
+        let width = names.len();
+        let mut rows = Vec::new();
+        for (line, l) in lines {
+            let fields: Vec<&str> = l.split(',').map(str::trim).collect();
+            if fields.len() != width {
+                return Err(CsvError::FieldCount {
+                    path: path.to_string(),
+                    line,
+                    found: fields.len(),
+                    expected: width,
+                });
+            }
+            rows.push((line, fields));
+        }
+        Ok(CsvTable {
+            path,
+            header_line,
+            names,
+            columns,
+            width,
+            rows,
+        })
+    }
+
+    /// The column called `name`, or an error naming it (and, with `list_columns`, the
+    /// header's columns, for a file whose names the caller chose).
+    pub fn column<'n>(&self, name: &'n str, list_columns: bool) -> Result<Column<'n>, CsvError> {
+        match self.columns.get(name) {
+            Some(&index) if index < self.width => Ok(Column { name, index }),
+            _ => Err(CsvError::MissingColumn {
+                path: self.path.to_string(),
+                line: self.header_line,
+                column: name.to_string(),
+                hint: if list_columns {
+                    format!("; it has: {}", self.names.join(", "))
+                } else {
+                    String::new()
+                },
+            }),
+        }
+    }
+
+    fn field_error(&self, line: usize, c: Column, message: String) -> CsvError {
+        CsvError::Field {
+            path: self.path.to_string(),
+            line,
+            column: c.index + 1,
+            column_name: c.name.to_string(),
+            message,
+        }
+    }
+
+    /// Field `c` of `row` (at `line`) parsed as `T`.
+    pub fn get<T: FromStr>(&self, line: usize, row: &[&str], c: Column) -> Result<T, CsvError>
+    where
+        T::Err: std::fmt::Display,
+    {
+        let raw = row.get(c.index).copied().unwrap_or("");
+        raw.parse::<T>()
+            .map_err(|e| self.field_error(line, c, format!("`{raw}`: {e}")))
+    }
+
+    /// A number that must be finite: NaN or inf would poison every mean it enters.
+    pub fn finite(&self, line: usize, row: &[&str], c: Column) -> Result<f64, CsvError> {
+        let v: f64 = self.get(line, row, c)?;
+        if v.is_finite() {
+            Ok(v)
+        } else {
+            Err(self.field_error(line, c, format!("`{v}` is not a finite number")))
+        }
+    }
+
+    /// A `right` or `left` field.
+    pub fn leg(&self, line: usize, row: &[&str], c: Column) -> Result<Leg, CsvError> {
+        let raw = row.get(c.index).copied().unwrap_or("");
+        Leg::BOTH
+            .into_iter()
+            .find(|l| l.name() == raw)
+            .ok_or_else(|| self.field_error(line, c, format!("`{raw}` is not right or left")))
+    }
 }
 
 #[cfg(test)]

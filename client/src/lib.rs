@@ -25,4 +25,5 @@ pub mod subject;
 pub mod synthetic;
 pub mod track;
 pub mod trial;
+pub mod validation;
 mod vec3;

@@ -24,6 +24,7 @@ fn main() -> ExitCode {
         cli::Command::Lsl(a) => command::lsl::run(a),
         cli::Command::Analyze(a) => command::analyze::run(a),
         cli::Command::Radiograph(a) => command::radiograph::run(a),
+        cli::Command::Validate(a) => command::validate::run(a),
         cli::Command::Bench(cli::BenchCommand::Qp(a)) => command::bench::run(a),
         cli::Command::Bench(cli::BenchCommand::Ipc(a)) => command::bench_ipc::run(a),
         cli::Command::Bench(cli::BenchCommand::Delay(a)) => command::bench_delay::run(a),

@@ -993,8 +993,19 @@ fn remap(frames: &[Vec<[f64; 3]>], from: &[String], to: &[String]) -> Vec<Vec<[f
 impl Recording {
     /// Loads everything a manifest names and calibrates the subject.
     pub fn load(manifest_path: &Path) -> Result<Recording, RecordingError> {
+        Recording::load_from(manifest_path, None)
+    }
+
+    /// [`Recording::load`], reading the manifest's data files (markers, static trial, forces)
+    /// from `data_dir` when given, instead of beside the manifest. A marker-set file is still
+    /// found beside the manifest: it belongs with the manifest, not with the data.
+    pub fn load_from(
+        manifest_path: &Path,
+        data_dir: Option<&Path>,
+    ) -> Result<Recording, RecordingError> {
         let manifest = Manifest::from_file(manifest_path)?;
-        let base = manifest_path.parent().unwrap_or_else(|| Path::new("."));
+        let manifest_dir = manifest_path.parent().unwrap_or_else(|| Path::new("."));
+        let base = data_dir.unwrap_or(manifest_dir);
         let lab: LabConvention = manifest.trial.lab.into();
         let markers_path = base.join(&manifest.trial.markers);
         let forces_path = base.join(&manifest.trial.forces);
@@ -1030,7 +1041,7 @@ impl Recording {
         } else {
             read_static_markers(&static_path, lab)?
         };
-        let raw_set = load_marker_set(&manifest.trial.marker_set, base)?;
+        let raw_set = load_marker_set(&manifest.trial.marker_set, manifest_dir)?;
         let calibration = match manifest.trial.calibration {
             CalibrationMode::Static => calibrate_with(
                 &raw_set,

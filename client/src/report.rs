@@ -11,15 +11,13 @@
 //! stance-averaged medial force (0–100 % stance) of the baseline steps against the last
 //! [`RETRAINED_STEPS`] scored steps, each with its envelope band; under them, the summary.
 
-use std::collections::HashMap;
 use std::path::Path;
-use std::str::FromStr;
 
 use plotters::prelude::*;
 
 use genu_schemas::{Leg, StepEvent};
 
-use crate::csv::{FRAME_COLUMNS, STEP_COLUMNS};
+use crate::csv::{CsvError, CsvTable, FRAME_COLUMNS, STEP_COLUMNS};
 use crate::feedback::{BaselineStats, Exclusion, FeedbackState, LegBaseline, Metric, Verdict};
 
 /// Scored steps per leg at the end of the session whose stance curve is drawn as "retrained".
@@ -104,50 +102,9 @@ pub enum ReportError {
         /// The cause.
         source: std::io::Error,
     },
-    /// No column header line after the `#` lines.
-    #[error("{path}: no column header line (expected {expected})")]
-    NoHeader {
-        /// The file.
-        path: String,
-        /// The columns expected.
-        expected: &'static str,
-    },
-    /// The header lacks a column the report needs.
-    #[error("{path}:{line}: no column `{column}` in the header")]
-    MissingColumn {
-        /// The file.
-        path: String,
-        /// The header's line, from 1.
-        line: usize,
-        /// The column.
-        column: &'static str,
-    },
-    /// A row has a different number of fields than the header.
-    #[error("{path}:{line}: {found} fields, the header has {expected}")]
-    FieldCount {
-        /// The file.
-        path: String,
-        /// The line, from 1.
-        line: usize,
-        /// Fields in the row.
-        found: usize,
-        /// Fields in the header.
-        expected: usize,
-    },
-    /// A field does not parse.
-    #[error("{path}:{line}: column {column} (`{column_name}`): {message}")]
-    Field {
-        /// The file.
-        path: String,
-        /// The line, from 1.
-        line: usize,
-        /// The column, from 1.
-        column: usize,
-        /// The column's name.
-        column_name: &'static str,
-        /// What is wrong.
-        message: String,
-    },
+    /// The CSV itself is malformed: the file, line and column are named.
+    #[error(transparent)]
+    Csv(#[from] CsvError),
     /// A size outside [`MIN_SIZE_PX`]…[`MAX_SIZE_PX`].
     #[error(
         "size {width}x{height} px is outside {}x{}…{}x{}",
@@ -170,124 +127,21 @@ pub enum ReportError {
     Png(String),
 }
 
-/// A parsed CSV table: column index by name, and the data rows with their line numbers.
-struct Table<'a> {
-    path: &'a str,
-    header_line: usize,
-    columns: HashMap<&'a str, usize>,
-    width: usize,
-    rows: Vec<(usize, Vec<&'a str>)>,
-}
-
-impl<'a> Table<'a> {
-    /// Skips `# key: value` and blank lines; the first other line is the header.
-    fn parse(text: &'a str, path: &'a str, expected: &'static str) -> Result<Self, ReportError> {
-        let mut lines = text
-            .lines()
-            .enumerate()
-            .map(|(i, l)| (i + 1, l.trim_end_matches('\r')))
-            .filter(|(_, l)| !l.trim().is_empty() && !l.starts_with('#'));
-        let Some((header_line, header)) = lines.next() else {
-            return Err(ReportError::NoHeader {
-                path: path.to_string(),
-                expected,
-            });
-        };
-        let names: Vec<&str> = header.split(',').map(str::trim).collect();
-        let columns = names.iter().enumerate().map(|(i, n)| (*n, i)).collect();
-        let width = names.len();
-        let mut rows = Vec::new();
-        for (line, l) in lines {
-            let fields: Vec<&str> = l.split(',').map(str::trim).collect();
-            if fields.len() != width {
-                return Err(ReportError::FieldCount {
-                    path: path.to_string(),
-                    line,
-                    found: fields.len(),
-                    expected: width,
-                });
-            }
-            rows.push((line, fields));
-        }
-        Ok(Table {
-            path,
-            header_line,
-            columns,
-            width,
-            rows,
-        })
-    }
-
-    fn column(&self, name: &'static str) -> Result<Column, ReportError> {
-        match self.columns.get(name) {
-            Some(&index) if index < self.width => Ok(Column { name, index }),
-            _ => Err(ReportError::MissingColumn {
-                path: self.path.to_string(),
-                line: self.header_line,
-                column: name,
-            }),
-        }
-    }
-
-    fn field_error(&self, line: usize, c: Column, message: String) -> ReportError {
-        ReportError::Field {
-            path: self.path.to_string(),
-            line,
-            column: c.index + 1,
-            column_name: c.name,
-            message,
-        }
-    }
-
-    fn get<T: FromStr>(&self, line: usize, row: &[&str], c: Column) -> Result<T, ReportError>
-    where
-        T::Err: std::fmt::Display,
-    {
-        let raw = row.get(c.index).copied().unwrap_or("");
-        raw.parse::<T>()
-            .map_err(|e| self.field_error(line, c, format!("`{raw}`: {e}")))
-    }
-
-    /// A number that must be finite: NaN or inf would poison every mean it enters.
-    fn finite(&self, line: usize, row: &[&str], c: Column) -> Result<f64, ReportError> {
-        let v: f64 = self.get(line, row, c)?;
-        if v.is_finite() {
-            Ok(v)
-        } else {
-            Err(self.field_error(line, c, format!("`{v}` is not a finite number")))
-        }
-    }
-
-    fn leg(&self, line: usize, row: &[&str], c: Column) -> Result<Leg, ReportError> {
-        let raw = row.get(c.index).copied().unwrap_or("");
-        Leg::BOTH
-            .into_iter()
-            .find(|l| l.name() == raw)
-            .ok_or_else(|| self.field_error(line, c, format!("`{raw}` is not right or left")))
-    }
-}
-
-#[derive(Debug, Clone, Copy)]
-struct Column {
-    name: &'static str,
-    index: usize,
-}
-
 /// Parses steps.csv text; `path` names the file in errors. Rows of an `unknown` leg are an
 /// error: the recorder never writes them for a step it scored.
 pub fn parse_steps(text: &str, path: &str) -> Result<Vec<StepRow>, ReportError> {
-    let t = Table::parse(text, path, STEP_COLUMNS)?;
-    let leg = t.column("leg")?;
-    let step = t.column("step")?;
-    let hs = t.column("t_heel_strike_s")?;
-    let to = t.column("t_toe_off_s")?;
-    let p1 = t.column("peak1_medial_n")?;
-    let p2 = t.column("peak2_medial_n")?;
-    let kam = t.column("peak_kam_nm")?;
-    let kfm = t.column("peak_kfm_nm")?;
-    let imp = t.column("medial_impulse_ns")?;
-    let p1t = t.column("peak1_total_n")?;
-    let quality = t.column("quality")?;
+    let t = CsvTable::parse(text, path, STEP_COLUMNS)?;
+    let leg = t.column("leg", false)?;
+    let step = t.column("step", false)?;
+    let hs = t.column("t_heel_strike_s", false)?;
+    let to = t.column("t_toe_off_s", false)?;
+    let p1 = t.column("peak1_medial_n", false)?;
+    let p2 = t.column("peak2_medial_n", false)?;
+    let kam = t.column("peak_kam_nm", false)?;
+    let kfm = t.column("peak_kfm_nm", false)?;
+    let imp = t.column("medial_impulse_ns", false)?;
+    let p1t = t.column("peak1_total_n", false)?;
+    let quality = t.column("quality", false)?;
     t.rows
         .iter()
         .map(|(line, r)| {
@@ -311,13 +165,13 @@ pub fn parse_steps(text: &str, path: &str) -> Result<Vec<StepRow>, ReportError> 
 
 /// Parses frames.csv text (the columns the report uses; others are ignored).
 pub fn parse_frames(text: &str, path: &str) -> Result<Vec<FrameRow>, ReportError> {
-    let t = Table::parse(text, path, FRAME_COLUMNS)?;
-    let ts = t.column("t_s")?;
-    let leg = t.column("leg")?;
-    let stance = t.column("stance")?;
-    let medial = t.column("medial_n")?;
-    let lo = t.column("envelope_min_n")?;
-    let hi = t.column("envelope_max_n")?;
+    let t = CsvTable::parse(text, path, FRAME_COLUMNS)?;
+    let ts = t.column("t_s", false)?;
+    let leg = t.column("leg", false)?;
+    let stance = t.column("stance", false)?;
+    let medial = t.column("medial_n", false)?;
+    let lo = t.column("envelope_min_n", false)?;
+    let hi = t.column("envelope_max_n", false)?;
     t.rows
         .iter()
         .map(|(line, r)| {

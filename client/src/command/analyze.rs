@@ -16,7 +16,7 @@ pub fn run(args: AnalyzeArgs) -> anyhow::Result<()> {
     let loaded = super::LoadedConfig::from_arg(args.config.as_deref())?;
     let model = loaded.muscle_model(args.config.as_deref())?;
     let mut cfg = loaded.config;
-    let recording = Recording::load(&args.trial)?;
+    let recording = Recording::load_from(&args.trial, args.data_dir.as_deref())?;
     recording.manifest.apply_to(&mut cfg);
     for note in &recording.notes {
         eprintln!("analyze: {note}");
@@ -56,6 +56,12 @@ pub fn run(args: AnalyzeArgs) -> anyhow::Result<()> {
         result.steps.len(),
         args.out.display()
     );
+    for leg in &result.legs {
+        let why = result.no_step_reason(*leg);
+        if !why.is_empty() {
+            eprintln!("analyze: no step of the {} leg: {why}", leg.name());
+        }
+    }
     for s in &result.steps {
         let leg = Leg::from_index(s.leg).map_or("?", Leg::name);
         eprintln!(

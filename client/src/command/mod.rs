@@ -16,6 +16,7 @@ pub mod schema;
 pub mod screen;
 pub mod status;
 pub mod track;
+pub mod validate;
 
 /// A `--config` file read and parsed (or the defaults), with the text and origin that
 /// `Config::load_muscle_model` resolves the model against.
