@@ -72,12 +72,13 @@ fn example_files() -> Vec<(String, String)> {
         ),
     )];
     for (name, side, mass_kg, height_m, varus_deg) in PATIENTS {
-        let r = construct::build(LegShape {
+        let mut r = construct::build(LegShape {
             side,
             mass_kg,
             height_m,
             varus_deg,
         });
+        r.patient = Some(name.to_string());
         let what = format!(
             "The study's patient {name} (Asseln et al. 2020, Table 2): {} leg, {mass_kg} kg, {height_m} m, {:.1}° {}.",
             side.name(),
@@ -287,6 +288,10 @@ fn a_missing_landmark_or_a_bad_click_is_one_clear_line() {
             text.replace("mass_kg = 80", "mass_kg = -80"),
             "subject.mass_kg",
         ),
+        (
+            text.replace("F = [867.8, 2814.3]", "F = [867.8, 3700.0]"),
+            "F: lies below G",
+        ),
     ];
     for (file, expected) in cases {
         let path =
@@ -332,4 +337,146 @@ fn example_files_read_back_to_their_construction() {
         );
         assert!((dp - dq).norm() < 5e-5, "{m:?}: {dp:?} vs {dq:?}");
     }
+}
+
+/// Runs `genu radiograph` on `text` written to a temporary file named `name`.
+fn run_on(text: &str, name: &str, args: &[&str]) -> std::process::Output {
+    let dir = std::env::temp_dir().join(format!("genu-radiograph-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join(name);
+    std::fs::write(&path, text).unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_genu"))
+        .arg("radiograph")
+        .args(args)
+        .arg(&path)
+        .output()
+        .unwrap();
+    let _ = std::fs::remove_dir_all(&dir);
+    out
+}
+
+fn example(name: &str) -> String {
+    std::fs::read_to_string(repo().join("data/radiograph").join(name)).unwrap()
+}
+
+fn without_line(text: &str, prefix: &str) -> String {
+    text.lines()
+        .filter(|l| !l.starts_with(prefix))
+        .map(|l| format!("{l}\n"))
+        .collect()
+}
+
+#[test]
+fn without_h_contra_one_leg_stance_warns_on_stderr_and_in_the_json() {
+    let k3r = example("K3R.toml");
+    let args = ["--model", "maquet", "--stance", "one-leg", "--json"];
+    let with = run_on(&k3r, "K3R.toml", &args);
+    let without = run_on(&without_line(&k3r, "H_contra"), "K3R-no-contra.toml", &args);
+    let json = |o: &std::process::Output| -> serde_json::Value {
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        serde_json::from_slice(&o.stdout).unwrap()
+    };
+    let (a, b) = (json(&with), json(&without));
+    let pct = |v: &serde_json::Value| v["results"][0]["resultant_bw_pct"].as_f64().unwrap();
+    println!(
+        "Maquet one-leg K3R: {:.0} %BW with H_contra, {:.0} %BW without",
+        pct(&a),
+        pct(&b)
+    );
+    assert!(with.stderr.is_empty() && a["warnings"].as_array().unwrap().is_empty());
+    let stderr = String::from_utf8_lossy(&without.stderr);
+    assert_eq!(stderr.lines().count(), 1, "{stderr}");
+    assert!(
+        stderr.starts_with("warning: ")
+            && stderr.contains("K3R-no-contra.toml: no H_contra")
+            && stderr.contains("one-leg load is too high"),
+        "{stderr}"
+    );
+    assert_eq!(
+        b["warnings"][0].as_str().unwrap(),
+        stderr.trim_end().trim_start_matches("warning: ")
+    );
+    assert_eq!(b["results"][0]["gravity_line"], "table-one-d");
+    assert!(pct(&b) > 1.4 * pct(&a));
+}
+
+#[test]
+fn the_lift_off_note_appears_only_when_a_compartment_lifts_off() {
+    let neutral = example("neutral.toml");
+    let note = "off: the compartment lifts off";
+    let two_leg = run_on(
+        &neutral,
+        "n.toml",
+        &["--model", "kettelkamp", "--stance", "two-leg"],
+    );
+    let stdout = String::from_utf8_lossy(&two_leg.stdout);
+    assert!(
+        two_leg.status.success() && !stdout.contains(note),
+        "{stdout}"
+    );
+    let one_leg = run_on(
+        &neutral,
+        "n.toml",
+        &["--model", "kettelkamp", "--stance", "one-leg"],
+    );
+    let stdout = String::from_utf8_lossy(&one_leg.stdout);
+    assert!(
+        stdout.contains(" off ") && stdout.contains(note),
+        "{stdout}"
+    );
+}
+
+#[test]
+fn with_model_all_a_missing_landmark_skips_only_the_models_that_need_it() {
+    let text = without_line(&without_line(&example("neutral.toml"), "C_A"), "C_B");
+    let all = run_on(&text, "n.toml", &["--model", "all"]);
+    let stdout = String::from_utf8_lossy(&all.stdout);
+    assert!(
+        all.status.success(),
+        "{}",
+        String::from_utf8_lossy(&all.stderr)
+    );
+    assert!(
+        stdout.contains("Kettelkamp  -        not computed: missing landmarks C_A, C_B"),
+        "{stdout}"
+    );
+    assert!(
+        stdout.contains("Maquet      one-leg") && stdout.contains("Minns       two-leg"),
+        "{stdout}"
+    );
+    let json = run_on(&text, "n.toml", &["--model", "all", "--json"]);
+    let v: serde_json::Value = serde_json::from_slice(&json.stdout).unwrap();
+    assert_eq!(v["not_computed"][0]["model"], "kettelkamp");
+    assert_eq!(
+        v["not_computed"][0]["reason"],
+        "not computed: missing landmarks C_A, C_B"
+    );
+    assert_eq!(v["results"].as_array().unwrap().len(), 3);
+    let alone = run_on(&text, "n.toml", &["--model", "kettelkamp"]);
+    let stderr = String::from_utf8_lossy(&alone.stderr);
+    assert!(!alone.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("Kettelkamp needs landmarks C_A, C_B") && stderr.lines().count() == 1,
+        "{stderr}"
+    );
+}
+
+#[test]
+fn the_patient_and_the_anatomical_angle_from_f_are_reported() {
+    let run = run_on(&example("K3R.toml"), "K3R.toml", &["--json"]);
+    let v: serde_json::Value = serde_json::from_slice(&run.stdout).unwrap();
+    assert_eq!(v["patient"], "K3R");
+    let ama = v["anatomical_mechanical_deg"].as_f64().unwrap();
+    let (mech, anat) = (
+        v["varus_deg"].as_f64().unwrap(),
+        v["anatomical_varus_deg"].as_f64().unwrap(),
+    );
+    assert!((ama - 6.0).abs() < 0.1, "{ama}");
+    assert!((mech - anat - ama).abs() < 0.2, "{mech} {anat} {ama}");
+    let text = run_on(&example("K3R.toml"), "K3R.toml", &[]);
+    let stdout = String::from_utf8_lossy(&text.stdout);
+    assert!(
+        stdout.starts_with("K3R, ") && stdout.contains("anatomical (F) 2.5° valgus"),
+        "{stdout}"
+    );
 }

@@ -71,6 +71,7 @@ pub fn build(shape: LegShape) -> Radiograph {
             shape.side.name(),
             shape.varus_deg
         ),
+        patient: None,
         side: shape.side,
         mass_kg: shape.mass_kg,
         height_m: shape.height_m,
@@ -94,6 +95,11 @@ pub fn to_toml(r: &Radiograph, mm_per_px: f64, header: &str) -> String {
     let mut out = String::new();
     for line in header.lines() {
         out.push_str(&format!("# {line}\n"));
+    }
+    if let Some(patient) = &r.patient {
+        // TOML's own quoting, so any name reads back.
+        let quoted = toml::Value::String(patient.clone());
+        out.push_str(&format!("patient = {quoted}\n"));
     }
     out.push_str(&format!("side = \"{}\"\n\n[subject]\n", r.side.name()));
     out.push_str(&format!(

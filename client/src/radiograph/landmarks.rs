@@ -221,6 +221,8 @@ impl Default for Parameters {
 pub struct Radiograph {
     /// Where it came from, for messages.
     pub source: String,
+    /// The patient's name or ID, if the file gives one (`patient = "…"`), for the diagram.
+    pub patient: Option<String>,
     /// The leg.
     pub side: Side,
     /// Body mass, kg.
@@ -296,6 +298,7 @@ pub enum RadiographError {
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct RawFile {
+    patient: Option<String>,
     side: Side,
     subject: RawSubject,
     #[serde(default)]
@@ -405,6 +408,12 @@ pub fn parse(text: &str, source: &str) -> Result<Radiograph, RadiographError> {
     check_range(raw.subject.mass_kg, 20.0, 300.0, "kg").map_err(|m| field("subject.mass_kg", m))?;
     check_range(raw.subject.height_m, 1.0, 2.5, "m").map_err(|m| field("subject.height_m", m))?;
     check_parameters(&raw.parameters).map_err(|(f, m)| field(f, m))?;
+    let patient = raw
+        .patient
+        .as_deref()
+        .map(check_patient)
+        .transpose()
+        .map_err(|m| field("patient", m))?;
     let to_m = scale_m(raw.image.units, raw.image.mm_per_px).map_err(|m| field("image", m))?;
     let medial_x = match (raw.side, raw.image.x_toward) {
         (Side::Right, XToward::PatientLeft) | (Side::Left, XToward::PatientRight) => 1.0,
@@ -443,6 +452,7 @@ pub fn parse(text: &str, source: &str) -> Result<Radiograph, RadiographError> {
     check_layout(&landmarks, raw.side, raw.image.x_toward).map_err(|(f, m)| field(f, m))?;
     Ok(Radiograph {
         source: source.to_string(),
+        patient,
         side: raw.side,
         mass_kg: raw.subject.mass_kg,
         height_m: raw.subject.height_m,
@@ -450,6 +460,16 @@ pub fn parse(text: &str, source: &str) -> Result<Radiograph, RadiographError> {
         sagittal,
         parameters: raw.parameters,
     })
+}
+
+/// The patient's name or ID goes on one line of the diagram's header.
+fn check_patient(name: &str) -> Result<String, String> {
+    let name = name.trim();
+    if name.is_empty() || name.chars().count() > 80 || name.chars().any(char::is_control) {
+        Err("give one line of 1–80 characters (a name or an ID), or drop the key".to_string())
+    } else {
+        Ok(name.to_string())
+    }
 }
 
 fn check_range(v: f64, lo: f64, hi: f64, unit: &str) -> Result<(), String> {
@@ -655,7 +675,56 @@ fn check_layout(
             "lies below the ankle (C_L, C_M): check image.y_axis or the labels".to_string(),
         ));
     }
-    Ok(())
+    check_femoral_shaft(l)
+}
+
+/// The largest angle between the femur's anatomical axis (F–G) and its mechanical axis
+/// (H–G) a real femur shows: typically 5–7°, rarely past 10°; beyond 15° F is misplaced.
+pub const MAX_ANATOMICAL_MECHANICAL_DEG: f64 = 15.0;
+
+/// F, the midpoint of the distal femoral shaft, lies on the femur between knee and hip and
+/// close to the mechanical axis: it defines the anatomical axis, so a stray click would
+/// report a wrong anatomical angle.
+fn check_femoral_shaft(l: &Landmarks) -> Result<(), (&'static str, String)> {
+    let (Some(f), Some(g), Some(h)) = (l.get(Mark::F), l.get(Mark::G), l.get(Mark::H)) else {
+        return Ok(());
+    };
+    if f.z <= g.z || f.z >= h.z {
+        return Err((
+            "F",
+            format!(
+                "lies {} {}: F is the midpoint of the distal femoral shaft, between the knee centre G and the hip H; click it on the shaft a hand's width above the knee",
+                if f.z <= g.z { "below" } else { "above" },
+                if f.z <= g.z { "G" } else { "H" }
+            ),
+        ));
+    }
+    match anatomical_mechanical_deg(l) {
+        Some(a) if a.abs() <= MAX_ANATOMICAL_MECHANICAL_DEG => Ok(()),
+        a => Err((
+            "F",
+            format!(
+                "the femur's anatomical axis F–G is {:.0}° off its mechanical axis H–G (a femur's is 5–7°, under {MAX_ANATOMICAL_MECHANICAL_DEG:.0}°): click F midway between the cortices of the distal femoral shaft",
+                a.unwrap_or(f64::NAN).abs()
+            ),
+        )),
+    }
+}
+
+/// The femoral anatomical–mechanical angle, deg: the anatomical axis (G → F, up the distal
+/// shaft) against the mechanical axis (G → H), positive when the shaft leans lateral of the
+/// mechanical axis, as a femur's does. `None` without F, G and H.
+pub fn anatomical_mechanical_deg(l: &Landmarks) -> Option<f64> {
+    let g = l.get(Mark::G)?;
+    let mechanical = (l.get(Mark::H)? - g).unit()?;
+    let anatomical = (l.get(Mark::F)? - g).unit()?;
+    // u is medial: a shaft leaning lateral is counter-clockwise of the mechanical axis.
+    Some(
+        mechanical
+            .cross(anatomical)
+            .atan2(mechanical.dot(anatomical))
+            .to_degrees(),
+    )
 }
 
 /// Checks that the landmarks `model` needs are given, naming every missing one.
@@ -673,5 +742,78 @@ pub fn require(r: &Radiograph, model: &'static str, marks: &[Mark]) -> Result<()
             model,
             names: missing.join(", "),
         })
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+    use crate::radiograph::construct::{LegShape, build, to_toml};
+
+    fn neutral_text() -> String {
+        let r = build(LegShape {
+            side: Side::Right,
+            mass_kg: 80.0,
+            height_m: 1.75,
+            varus_deg: 0.0,
+        });
+        to_toml(&r, 0.15, "neutral")
+    }
+
+    /// The file's `F = [x, y]` line, replaced.
+    fn with_f(text: &str, f: &str) -> String {
+        text.lines()
+            .map(|l| {
+                if l.starts_with("F = ") {
+                    f.to_string()
+                } else {
+                    l.to_string()
+                }
+            })
+            .collect::<Vec<_>>()
+            .join("\n")
+    }
+
+    #[test]
+    fn f_gives_the_femurs_anatomical_mechanical_angle() {
+        let r = parse(&neutral_text(), "neutral.toml").unwrap();
+        // The built femur's shaft leans 6° lateral of its mechanical axis.
+        let a = anatomical_mechanical_deg(&r.landmarks).unwrap();
+        assert!((a - 6.0).abs() < 0.1, "{a}");
+    }
+
+    #[test]
+    fn a_misplaced_f_is_an_error_naming_f_and_the_fix() {
+        let text = neutral_text();
+        let g = text.lines().find(|l| l.starts_with("G = ")).unwrap();
+        let (gx, gy) = g[5..g.len() - 1].split_once(", ").unwrap();
+        let (gx, gy): (f64, f64) = (gx.parse().unwrap(), gy.parse().unwrap());
+        let cases = [
+            (format!("F = [{gx}, {}]", gy + 100.0), "F: lies below G"),
+            (format!("F = [{gx}, 10.0]"), "F: lies above H"),
+            (
+                format!("F = [{}, {}]", gx + 1500.0, gy - 1500.0),
+                "F: the femur's anatomical axis F–G is 45° off",
+            ),
+        ];
+        for (f, expected) in cases {
+            let e = parse(&with_f(&text, &f), "k.toml").unwrap_err().to_string();
+            assert!(e.starts_with("k.toml: ") && e.contains(expected), "{e}");
+            assert!(e.contains("click") && !e.contains('\n'), "{e}");
+        }
+    }
+
+    #[test]
+    fn the_patient_key_is_one_line_and_optional() {
+        let text = neutral_text();
+        assert_eq!(parse(&text, "n").unwrap().patient, None);
+        let named = format!("patient = \"  K3R  \"\n{text}");
+        assert_eq!(parse(&named, "n").unwrap().patient.as_deref(), Some("K3R"));
+        let e = parse(&format!("patient = \"\"\n{text}"), "n").unwrap_err();
+        assert!(
+            e.to_string().starts_with("n: patient: give one line"),
+            "{e}"
+        );
     }
 }

@@ -171,6 +171,38 @@ pub struct ModelResult {
     pub free_body: Vec<NamedForce>,
     /// Which body `free_body` acts on.
     pub free_body_is: FreeBody,
+    /// Where the line of gravity came from, in one-leg stance (`None` in two-leg stance).
+    pub gravity_line: Option<GravityLine>,
+}
+
+/// Where the one-leg line of gravity comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum GravityLine {
+    /// `parameters.gravity_line_offset_m` medial of H.
+    Parameter,
+    /// The body's midline, between H and `H_contra`.
+    Midline,
+    /// Table 1's d = 0.191/2 · body height medial of H: the file gives neither of the above.
+    /// It overshoots the midline of typical hips, so every one-leg load comes out too high.
+    TableOneD,
+}
+
+/// Where the one-leg line of gravity comes from for `r`.
+pub fn gravity_line_source(r: &Radiograph) -> GravityLine {
+    match (
+        r.parameters.gravity_line_offset_m,
+        r.landmarks.get(Mark::HContra),
+    ) {
+        (Some(_), _) => GravityLine::Parameter,
+        (None, Some(_)) => GravityLine::Midline,
+        (None, None) => GravityLine::TableOneD,
+    }
+}
+
+/// Table 1's d, m: half the hip breadth of Drillis & Contini (0.191 · body height).
+pub fn table_one_d_m(r: &Radiograph) -> f64 {
+    0.191 / 2.0 * r.height_m
 }
 
 /// The derived geometry every model shares.
@@ -252,7 +284,7 @@ pub fn gravity_line_u(r: &Radiograph) -> f64 {
     ) {
         (Some(d), _) => h.u + d,
         (None, Some(other)) => h.mid(other).u,
-        (None, None) => h.u + 0.191 / 2.0 * r.height_m,
+        (None, None) => h.u + table_one_d_m(r),
     }
 }
 
@@ -654,6 +686,7 @@ fn result(
         medial_ratio_pct,
         free_body,
         free_body_is,
+        gravity_line: (stance == Stance::OneLeg).then(|| gravity_line_source(r)),
     }
 }
 
@@ -664,6 +697,17 @@ pub fn varus_deg(r: &Radiograph) -> Option<f64> {
     let (h, g) = (l.get(Mark::H)?, l.get(Mark::G)?);
     let ankle = l.get(Mark::CL)?.mid(l.get(Mark::CM)?);
     let (femur, tibia) = ((g - h).unit()?, (ankle - g).unit()?);
+    Some(femur.cross(tibia).atan2(femur.dot(tibia)).to_degrees())
+}
+
+/// The anatomical tibiofemoral angle, deg: the femur's anatomical axis (F → G, down the
+/// distal shaft) against the tibia's mechanical axis (G → ankle), positive varus, negative
+/// valgus. A typical knee reads about 5–7° more valgus than its mechanical angle.
+pub fn anatomical_varus_deg(r: &Radiograph) -> Option<f64> {
+    let l = &r.landmarks;
+    let (f, g) = (l.get(Mark::F)?, l.get(Mark::G)?);
+    let ankle = l.get(Mark::CL)?.mid(l.get(Mark::CM)?);
+    let (femur, tibia) = ((g - f).unit()?, (ankle - g).unit()?);
     Some(femur.cross(tibia).atan2(femur.dot(tibia)).to_degrees())
 }
 
