@@ -7,6 +7,9 @@
 use std::io::{self, Write};
 
 use genu_daemon::config::Config;
+use genu_daemon::emg::EmgSample;
+
+use crate::emg_gains::{self, EmgGains};
 use genu_daemon::muscles::MuscleModel;
 use genu_daemon::pipeline::{Pipeline, PipelineError};
 use genu_schemas::{KneeLoadFrame, Leg, StepEvent};
@@ -36,13 +39,43 @@ pub fn run(
     samples: &[TrialSample],
     time_origin_s: f64,
 ) -> Result<Analysis, PipelineError> {
+    run_with_emg(cfg, model, samples, &[], time_origin_s)
+}
+
+/// [`run`] with EMG samples (time-ordered), each given to the pipeline before the plate
+/// frame of the same instant.
+pub fn run_with_emg(
+    cfg: &Config,
+    model: MuscleModel,
+    samples: &[TrialSample],
+    emg: &[EmgSample],
+    time_origin_s: f64,
+) -> Result<Analysis, PipelineError> {
+    run_observed(cfg, model, samples, emg, time_origin_s, &mut |_, _| {})
+}
+
+/// [`run_with_emg`], showing `observe` the pipeline after every plate frame with the frame
+/// it produced.
+pub(crate) fn run_observed(
+    cfg: &Config,
+    model: MuscleModel,
+    samples: &[TrialSample],
+    emg: &[EmgSample],
+    time_origin_s: f64,
+    observe: &mut dyn FnMut(&Pipeline, &KneeLoadFrame),
+) -> Result<Analysis, PipelineError> {
     let mut pipeline = Pipeline::with_model(cfg, model)?;
     let mut frames = Vec::new();
     let mut steps = Vec::new();
+    let mut emg = emg.iter().peekable();
     for s in samples {
         match s {
             TrialSample::Plates(f) => {
+                while let Some(e) = emg.next_if(|e| e.t_ns <= f.t_ns) {
+                    pipeline.push_emg(e);
+                }
                 let out = pipeline.process_plates(f);
+                observe(&pipeline, &out.frame);
                 frames.push(out.frame);
                 steps.extend(out.steps.iter().flatten().copied());
             }
@@ -62,13 +95,42 @@ pub fn analyze(cfg: &Config, recording: &Recording) -> Result<Analysis, Pipeline
     analyze_with(cfg, MuscleModel::embedded()?, recording)
 }
 
-/// Runs the pipeline over a loaded recording with a given muscle model.
+/// Runs the pipeline over a loaded recording with a given muscle model. With the
+/// recording's EMG and `[emg]` channels, channels without a given maximum are calibrated on
+/// the trial first ([`crate::emg_gains`]); [`analyze_emg`] also returns the gains.
 pub fn analyze_with(
     cfg: &Config,
     model: MuscleModel,
     recording: &Recording,
 ) -> Result<Analysis, PipelineError> {
-    run(cfg, model, &recording.samples(), recording.time_origin_s)
+    Ok(analyze_emg(cfg, model, recording)?.0)
+}
+
+/// [`analyze_with`], with the EMG gains it calibrated (`None` without EMG).
+pub fn analyze_emg(
+    cfg: &Config,
+    model: MuscleModel,
+    recording: &Recording,
+) -> Result<(Analysis, Option<EmgGains>), PipelineError> {
+    let emg = recording.emg_samples();
+    if emg.is_empty() || !cfg.emg.enabled() {
+        let analysis = run(cfg, model, &recording.samples(), recording.time_origin_s)?;
+        return Ok((analysis, None));
+    }
+    let mut cfg = cfg.clone();
+    if let Some(e) = &recording.emg {
+        cfg.emg.rate_hz = e.rate_hz;
+    }
+    if let Some((label, name)) = cfg.emg.unknown_muscle(&model) {
+        return Err(PipelineError::Config(format!(
+            "`[emg.muscles]` {label}: {name:?} is no muscle (without its _r/_l suffix) or \
+             muscle group of the model"
+        )));
+    }
+    let samples = recording.samples();
+    let (analysis, gains, _) =
+        emg_gains::calibrate_and_run(&cfg, &model, &samples, &emg, recording.time_origin_s)?;
+    Ok((analysis, Some(gains)))
 }
 
 impl Analysis {

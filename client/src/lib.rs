@@ -10,6 +10,7 @@ pub mod conditioning;
 pub mod console;
 pub mod csv;
 pub mod delay;
+pub mod emg_gains;
 pub mod feedback;
 pub mod functional;
 pub mod latency;

@@ -10,7 +10,8 @@ use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 
-use genu_daemon::config::{Config, PlateMapping, toml_error_line};
+use genu_daemon::config::{Config, LegName, PlateMapping, toml_error_line};
+use genu_daemon::emg::{EmgSample, MAX_EMG_CHANNELS};
 use genu_daemon::subject::SubjectSettings;
 use genu_schemas::{
     ForcePlateFrame, KinematicsFrame, LayoutError, MAX_PLATES, MarkerFrame, MarkerLayout,
@@ -374,6 +375,38 @@ pub struct Manifest {
     pub subject: SubjectSection,
     /// Plate-to-foot mapping.
     pub plates: PlatesSection,
+    /// The trial's EMG, for EMG-informed static optimisation (docs/static-optimisation.md).
+    #[serde(default)]
+    pub emg: Option<EmgSection>,
+}
+
+/// `[emg]` of a manifest: which of the marker file's analog channels are EMG, on which leg,
+/// and which muscles each informs. How they are processed and weighed is genud's `[emg]`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EmgSection {
+    /// The leg the electrodes are on.
+    pub leg: LegName,
+    /// Analog channel label → the muscles it informs (gait2392 names without `_r`/`_l`, or
+    /// muscle groups).
+    pub muscles: std::collections::BTreeMap<String, Vec<String>>,
+    /// Channel label → the envelope value of full activation (an MVC trial's peak), V;
+    /// without it a channel is normalised to its peak over the trial.
+    #[serde(default)]
+    pub maximum_v: std::collections::BTreeMap<String, f64>,
+}
+
+/// The trial's EMG channels, in `[emg.muscles]`' order, on the analog clock.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EmgTrack {
+    /// Sample rate, Hz.
+    pub rate_hz: f64,
+    /// Time of each sample, s, on the recording's time axis.
+    pub time_s: Vec<f64>,
+    /// The channels' labels.
+    pub labels: Vec<String>,
+    /// `signal_v[channel][sample]`, V.
+    pub signal_v: Vec<Vec<f64>>,
 }
 
 /// A marker set by marker names (a preset or a TOML file), before it is resolved against the
@@ -637,9 +670,15 @@ impl Manifest {
     }
 
     /// Applies the manifest's subject and plate mapping to a genud configuration, so offline
-    /// analysis runs with the trial's own body weight and plate assignment.
+    /// analysis runs with the trial's own body weight and plate assignment; and its EMG
+    /// channels' wiring, when it has `[emg]`.
     pub fn apply_to(&self, cfg: &mut Config) {
         self.subject_settings().apply_to(cfg);
+        if let Some(e) = &self.emg {
+            cfg.emg.leg = Some(e.leg);
+            cfg.emg.muscles = e.muscles.clone();
+            cfg.emg.maximum_v = e.maximum_v.clone();
+        }
     }
 
     /// The trial's subject as a session's subject: its mass, height and plate mapping.
@@ -669,6 +708,42 @@ pub struct Recording {
     pub time_origin_s: f64,
     /// Notes from the readers (e.g. the Vicon/Bertec ORIGIN correction).
     pub notes: Vec<String>,
+    /// The EMG channels `[emg]` names, from the marker file's analog channels.
+    pub emg: Option<EmgTrack>,
+}
+
+/// The EMG channels `section` names, from the C3D `path`'s analog channels.
+fn read_emg(path: &Path, section: &EmgSection) -> Result<EmgTrack, RecordingError> {
+    let file = path.display().to_string();
+    if !is_c3d(path) {
+        return Err(RecordingError::Parse {
+            origin: file,
+            message: "`[emg]` reads the marker file's analog channels, which only a C3D has"
+                .to_string(),
+        });
+    }
+    let c = trial::c3d::read_c3d(path)?;
+    let mut signal_v = Vec::with_capacity(section.muscles.len());
+    for label in section.muscles.keys() {
+        let channel = c.analog.iter().find(|a| &a.label == label).ok_or_else(|| {
+            let has: Vec<&str> = c.analog.iter().map(|a| a.label.as_str()).collect();
+            RecordingError::Parse {
+                origin: file.clone(),
+                message: format!(
+                    "`[emg.muscles]` names analog channel {label:?}, which the file lacks; it \
+                     has: {}",
+                    has.join(", ")
+                ),
+            }
+        })?;
+        signal_v.push(channel.samples.clone());
+    }
+    Ok(EmgTrack {
+        rate_hz: c.analog_rate_hz,
+        time_s: c.forces.time_s,
+        labels: section.muscles.keys().cloned().collect(),
+        signal_v,
+    })
 }
 
 enum Loaded {
@@ -1063,6 +1138,10 @@ impl Recording {
                 calibration
             }
         };
+        let emg = match &manifest.emg {
+            Some(section) => Some(read_emg(&markers_path, section)?),
+            None => None,
+        };
         let time_origin_s = markers
             .time_s
             .first()
@@ -1076,7 +1155,32 @@ impl Recording {
             calibration,
             time_origin_s,
             notes,
+            emg,
         })
+    }
+
+    /// The EMG as samples on the stream clock, one per analog sample; empty without `[emg]`.
+    pub fn emg_samples(&self) -> Vec<EmgSample> {
+        let Some(e) = &self.emg else {
+            return Vec::new();
+        };
+        let channels = e.signal_v.len().min(MAX_EMG_CHANNELS);
+        (0..e.time_s.len())
+            .map(|k| {
+                let mut s = EmgSample {
+                    t_ns: self.stamp(e.time_s[k]),
+                    signal_v: [0.0; MAX_EMG_CHANNELS],
+                    valid: 0,
+                };
+                for c in 0..channels {
+                    if let Some(&v) = e.signal_v[c].get(k) {
+                        s.signal_v[c] = v;
+                        s.valid |= 1 << c;
+                    }
+                }
+                s
+            })
+            .collect()
     }
 
     /// The recording's own time (s) of a stream time stamp.

@@ -68,6 +68,111 @@ pub struct Config {
     pub estimators: EstimatorsConfig,
     /// `[realtime]`: optional CPU pinning, SCHED_FIFO and memory locking.
     pub realtime: RealtimeConfig,
+    /// `[emg]`: EMG-informed static optimisation (off while no channel is mapped).
+    pub emg: EmgConfig,
+}
+
+/// `[emg]`: which EMG channels inform which muscles, and how they are processed
+/// (docs/static-optimisation.md, "EMG-informed").
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EmgConfig {
+    /// W_e, the weight of Σ (aᵢ − eᵢ)² over the mapped muscles beside the activations' own
+    /// cost (Lerner 2015's weights, 1–2). 0: the EMG is processed but informs nothing.
+    /// Default 1.
+    pub weight: f64,
+    /// The leg the electrodes are on.
+    pub leg: Option<LegName>,
+    /// Channel label → the muscles it informs: gait2392 names without the `_r`/`_l` suffix
+    /// (`glut_med1`) or muscle groups (`gluteus_medius`).
+    pub muscles: std::collections::BTreeMap<String, Vec<String>>,
+    /// Channel label → the envelope value (V) of full activation, e.g. an MVC trial's peak.
+    /// A channel without one is normalised to its peak over the session.
+    pub maximum_v: std::collections::BTreeMap<String, f64>,
+    /// EMG sample rate, Hz; 0 takes the plates' rate (EMG on the plates' analog clock).
+    pub rate_hz: f64,
+    /// Band-pass, Hz. Defaults 20 and 450.
+    pub high_pass_hz: f64,
+    /// Band-pass upper corner, Hz.
+    pub low_pass_hz: f64,
+    /// The linear envelope's low-pass, Hz. Default 6 (Lloyd & Besier 2003).
+    pub envelope_hz: f64,
+    /// An estimate older than this is not used, ms. Default 50.
+    pub max_age_ms: f64,
+}
+
+impl Default for EmgConfig {
+    fn default() -> Self {
+        EmgConfig {
+            weight: 1.0,
+            leg: None,
+            muscles: std::collections::BTreeMap::new(),
+            maximum_v: std::collections::BTreeMap::new(),
+            rate_hz: 0.0,
+            high_pass_hz: 20.0,
+            low_pass_hz: 450.0,
+            envelope_hz: 6.0,
+            max_age_ms: 50.0,
+        }
+    }
+}
+
+impl EmgConfig {
+    /// Whether EMG is read and processed: some channel is mapped. It informs the solve only
+    /// with a positive weight.
+    pub fn enabled(&self) -> bool {
+        !self.muscles.is_empty()
+    }
+
+    /// The channels in the order genu numbers them (`EmgSample` index k is the k-th).
+    pub fn channel_labels(&self) -> impl Iterator<Item = &str> {
+        self.muscles.keys().map(String::as_str)
+    }
+
+    /// The first (channel, name) of `[emg.muscles]` that names no muscle or group of
+    /// `model` on the electrodes' leg.
+    pub fn unknown_muscle(&self, model: &MuscleModel) -> Option<(String, String)> {
+        let leg = self.leg?;
+        self.muscles.iter().find_map(|(label, names)| {
+            names
+                .iter()
+                .find(|n| crate::static_opt::emg_muscles(model, leg.into(), n).next().is_none())
+                .map(|n| (label.clone(), n.clone()))
+        })
+    }
+
+    fn validate(&self, bad: &dyn Fn(&str, String) -> ConfigError) -> Result<(), ConfigError> {
+        if !(self.weight.is_finite() && (0.0..=100.0).contains(&self.weight)) {
+            return Err(bad("emg.weight", format!("must be 0–100, got {}", self.weight)));
+        }
+        if self.muscles.len() > crate::emg::MAX_EMG_CHANNELS {
+            let max = crate::emg::MAX_EMG_CHANNELS;
+            return Err(bad("emg.muscles", format!("at most {max} channels, got {}", self.muscles.len())));
+        }
+        if !self.muscles.is_empty() && self.leg.is_none() {
+            return Err(bad("emg.leg", "name the leg the electrodes are on: \"right\" or \"left\"".into()));
+        }
+        for (label, v) in &self.maximum_v {
+            if !self.muscles.contains_key(label) {
+                return Err(bad(&format!("emg.maximum_v.{label}"), "no such channel in [emg.muscles]".into()));
+            }
+            if !(v.is_finite() && *v > 0.0) {
+                return Err(bad(&format!("emg.maximum_v.{label}"), format!("must be > 0, got {v}")));
+            }
+        }
+        for (key, v) in [("emg.high_pass_hz", self.high_pass_hz), ("emg.low_pass_hz", self.low_pass_hz), ("emg.envelope_hz", self.envelope_hz), ("emg.max_age_ms", self.max_age_ms)] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(bad(key, format!("must be > 0, got {v}")));
+            }
+        }
+        if !(self.rate_hz.is_finite() && self.rate_hz >= 0.0) {
+            return Err(bad("emg.rate_hz", format!("must be ≥ 0, got {}", self.rate_hz)));
+        }
+        if self.high_pass_hz >= self.low_pass_hz {
+            return Err(bad("emg.high_pass_hz", format!("must be below emg.low_pass_hz ({})", self.low_pass_hz)));
+        }
+        Ok(())
+    }
 }
 
 /// `[subject]`.
@@ -645,7 +750,7 @@ impl Config {
                 format!("must be 1–99, got {p}"),
             ));
         }
-        Ok(())
+        self.emg.validate(&bad)
     }
 
     /// Loads the muscle model `[subject] model` names (relative paths against `config_dir`),
@@ -673,6 +778,18 @@ impl Config {
             key: "subject.model".to_string(),
             message: e.to_string(),
         })?;
+        // An EMG channel mapped to a muscle the model does not have would inform nothing.
+        if let Some((label, name)) = self.emg.unknown_muscle(&model) {
+            let key = format!("emg.muscles.{label}");
+            return Err(ConfigError::Invalid {
+                origin: origin.to_string(),
+                line: line_of_key(text, &key),
+                key,
+                message: format!(
+                    "{name:?} is no muscle (without its _r/_l suffix) or muscle group of the model"
+                ),
+            });
+        }
         // A weight for a name the model does not have would be silently ignored: refuse it.
         for name in self.weights.keys() {
             let known = Leg::BOTH.iter().any(|leg| {
@@ -711,8 +828,14 @@ impl Config {
     /// whether they used the same settings.
     pub fn hash(&self) -> u64 {
         let text = format!(
-            "{:?}{:?}{:?}{:?}{:?}{:?}",
-            self.subject, self.signals, self.plates, self.solver, self.estimators, self.weights
+            "{:?}{:?}{:?}{:?}{:?}{:?}{:?}",
+            self.subject,
+            self.signals,
+            self.plates,
+            self.solver,
+            self.estimators,
+            self.weights,
+            self.emg
         );
         text.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
             (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3)

@@ -39,6 +39,25 @@ impl BiquadCoefficients {
         }
     }
 
+    /// A 2nd-order Butterworth high-pass at `cutoff_hz` for `sample_rate_hz`: the bilinear
+    /// transform of H(s) = s² / (s² + √2·ωc·s + ωc²), pre-warped as the low-pass is, so the
+    /// two share their poles (a) and differ in their zeros (b: a double zero at z = 1).
+    pub fn butterworth_highpass(cutoff_hz: f64, sample_rate_hz: f64) -> Self {
+        let low = Self::butterworth_lowpass(cutoff_hz, sample_rate_hz);
+        let ratio = (cutoff_hz / sample_rate_hz).clamp(1e-6, 0.49);
+        let k = (PI * ratio).tan();
+        let norm = 1.0 / (1.0 + SQRT_2 * k + k * k);
+        BiquadCoefficients {
+            b: [norm, -2.0 * norm, norm],
+            a: low.a,
+        }
+    }
+
+    /// The gain at 0 Hz, (b0 + b1 + b2) / (1 + a1 + a2).
+    pub fn dc_gain(&self) -> f64 {
+        (self.b[0] + self.b[1] + self.b[2]) / (1.0 + self.a[0] + self.a[1])
+    }
+
     /// The conditioning low-pass for a configured cutoff: the Butterworth at `cutoff_hz`;
     /// no filter at all for a cutoff of 0 (input already filtered upstream, or an offline
     /// reference filtered before it reaches the pipeline), or for a cutoff at or above
@@ -145,6 +164,16 @@ impl Biquad {
         self.s1 = c.b[1] * x - c.a[0] * y + self.s2;
         self.s2 = c.b[2] * x - c.a[1] * y;
         y
+    }
+
+    /// Sets the state as if `x` had been the input forever, for a filter of any DC gain (a
+    /// high-pass then outputs 0). [`Biquad::reset_to`] is this for the unit-gain low-pass.
+    #[inline]
+    pub fn reset_steady(&mut self, c: &BiquadCoefficients, x: f64) {
+        let y = c.dc_gain() * x;
+        self.s2 = c.b[2] * x - c.a[1] * y;
+        self.s1 = c.b[1] * x - c.a[0] * y + self.s2;
+        self.primed = true;
     }
 
     /// Sets the state as if `x` had been the input forever (output = x, DC gain 1).

@@ -22,6 +22,7 @@ pub mod assign;
 pub mod config;
 pub mod contact;
 pub mod course;
+pub mod emg;
 pub mod error_line;
 pub mod filter;
 pub mod gait;

@@ -13,6 +13,7 @@ use genu_schemas::{Leg, flags};
 
 use crate::config::{Config, MuscleScalingSource};
 use crate::contact::{ContactForces, ContactGeometry, split_point_contact};
+use crate::emg::EmgActivations;
 use crate::muscles::{
     KNEE, LegMuscles, MAX_MUSCLES_PER_LEG, MuscleGroup, MuscleModel, MuscleOutputs, QuadricepsLine,
     Scaling, SegmentLengths,
@@ -83,6 +84,8 @@ pub struct LegSolution {
     pub envelope_approximate: bool,
     /// Bit j set when joint coordinate j lay outside the muscle model's fitted range.
     pub clamped_coordinates: u8,
+    /// Bit k set when EMG channel k informed this solve.
+    pub emg_channels_used: u32,
 }
 
 /// The external load on one knee, as the QP needs it.
@@ -99,6 +102,8 @@ pub struct LegLoadInput {
     /// This frame's thigh and shank lengths (joint-centre distances), for
     /// `muscle_scaling = "kinematics"`.
     pub segment_lengths: SegmentLengths,
+    /// The EMG estimates current at this frame (none valid without EMG).
+    pub emg: EmgActivations,
 }
 
 struct LegWork {
@@ -114,6 +119,67 @@ struct LegWork {
     onset: [OnsetWarmStart; 3],
     /// What the muscles and the problem's rows were last computed from.
     rows_from: Option<RowsKey>,
+    /// Bit i set when muscle i's EMG term is in the Hessian now.
+    emg_tracked: u64,
+    /// The objective's linear part without the envelope's tilt: the EMG terms −2W_e·eᵢ.
+    base_linear: [f64; MAX_VARS],
+    /// The objective's constant, Σ W_e·eᵢ², so that cost = objective + constant ≥ 0.
+    cost_constant: f64,
+    /// Bit k set when EMG channel k is in this frame's objective.
+    emg_used: u32,
+}
+
+/// Marks a muscle no EMG channel informs.
+const NO_CHANNEL: u8 = u8::MAX;
+
+/// EMG-informed static optimisation: which channel informs each muscle of the electrodes'
+/// leg, and the weight of the tracking term.
+#[derive(Debug, Clone, Copy)]
+struct EmgTracking {
+    weight: f64,
+    leg: Leg,
+    channel_of: [u8; MAX_MUSCLES_PER_LEG],
+}
+
+/// The muscles of `leg` that `name` means in `[emg.muscles]`: the muscle of that name
+/// without its `_r`/`_l` suffix, or every muscle of that group.
+pub fn emg_muscles<'a>(
+    model: &'a MuscleModel,
+    leg: Leg,
+    name: &'a str,
+) -> impl Iterator<Item = usize> + 'a {
+    let suffix = match leg {
+        Leg::Right => "_r",
+        Leg::Left => "_l",
+    };
+    model
+        .muscles(leg)
+        .iter()
+        .enumerate()
+        .filter(move |(_, m)| {
+            m.name.strip_suffix(suffix) == Some(name) || m.group.name() == name
+        })
+        .map(|(i, _)| i)
+}
+
+impl EmgTracking {
+    fn from_config(cfg: &Config, model: &MuscleModel) -> Option<EmgTracking> {
+        let e = &cfg.emg;
+        let leg: Leg = e.leg.filter(|_| e.enabled() && e.weight > 0.0)?.into();
+        let mut channel_of = [NO_CHANNEL; MAX_MUSCLES_PER_LEG];
+        for (k, names) in e.muscles.values().enumerate() {
+            for name in names {
+                for i in emg_muscles(model, leg, name) {
+                    channel_of[i] = k as u8;
+                }
+            }
+        }
+        Some(EmgTracking {
+            weight: e.weight,
+            leg,
+            channel_of,
+        })
+    }
 }
 
 /// Everything the muscle states and the QP's rows (not its right-hand sides) depend on. Mocap
@@ -189,6 +255,9 @@ pub struct StaticOptimisation {
     outputs: MuscleOutputs,
     reserve_strength_nm: f64,
     envelope_epsilon: f64,
+    /// Wᵢ per leg and muscle, the activations' own weights.
+    weights: [[f64; MAX_MUSCLES_PER_LEG]; 2],
+    emg: Option<EmgTracking>,
     legs: [LegWork; 2],
 }
 
@@ -295,6 +364,10 @@ impl StaticOptimisation {
                 has_good: false,
                 onset: [OnsetWarmStart::default(); 3],
                 rows_from: None,
+                emg_tracked: 0,
+                base_linear: [0.0; MAX_VARS],
+                cost_constant: 0.0,
+                emg_used: 0,
             })
         };
         Ok(StaticOptimisation {
@@ -310,6 +383,8 @@ impl StaticOptimisation {
             },
             reserve_strength_nm: cfg.solver.reserve_strength_nm,
             envelope_epsilon: cfg.estimators.envelope_epsilon,
+            weights,
+            emg: EmgTracking::from_config(cfg, &model),
             model,
         })
     }
@@ -390,12 +465,62 @@ impl StaticOptimisation {
             w.problem.b_in_mut()[r] =
                 -(lever * load.external_axial_n + sign * load.kam_nm / ny) / d;
         }
-        for g in w.problem.linear_mut().iter_mut() {
-            *g = 0.0;
-        }
+        self.write_emg_terms(leg, &load.emg);
+        let w = &mut self.legs[leg.index()];
         // The main solve and up to four envelope solves share these rows.
         w.problem.precompute();
         w.rows_from.map_or(0, |k| k.clamped)
+    }
+
+    /// Writes the objective's EMG terms for `leg`: W_e·(aᵢ − eᵢ)² for every muscle whose
+    /// channel has a current estimate eᵢ, i.e. W_e on the Hessian's diagonal (as 2W_e), the
+    /// linear term −2W_e·eᵢ and the constant W_e·eᵢ² (CEINMS's EMG-assisted idea, Sartori et
+    /// al. 2014: follow the measured excitations where there are, optimise the rest). The
+    /// Hessian is rewritten only when the set of tracked muscles changes, since that takes
+    /// the problem to a new revision. Returns the channels used.
+    fn write_emg_terms(&mut self, leg: Leg, emg: &EmgActivations) -> u32 {
+        let w = &mut self.legs[leg.index()];
+        let (m, n) = (w.muscles.count, w.problem.n());
+        w.base_linear[..n].fill(0.0);
+        let (mut tracked, mut used, mut constant) = (0u64, 0u32, 0.0);
+        let tracking = self.emg.filter(|t| t.leg == leg);
+        if let Some(t) = &tracking {
+            for i in 0..m {
+                let c = t.channel_of[i];
+                if c == NO_CHANNEL || emg.valid & (1 << c) == 0 {
+                    continue;
+                }
+                let e = emg.activation[usize::from(c)];
+                tracked |= 1 << i;
+                used |= 1 << c;
+                w.base_linear[i] = -2.0 * t.weight * e;
+                constant += t.weight * e * e;
+            }
+        }
+        if tracked != w.emg_tracked {
+            let weight = tracking.map_or(0.0, |t| t.weight);
+            for i in 0..m {
+                let extra = if tracked & (1 << i) != 0 { weight } else { 0.0 };
+                w.problem.hessian_diag_mut()[i] = 2.0 * (self.weights[leg.index()][i] + extra);
+            }
+            w.emg_tracked = tracked;
+        }
+        w.problem.linear_mut()[..n].copy_from_slice(&w.base_linear[..n]);
+        w.cost_constant = constant;
+        w.emg_used = used;
+        used
+    }
+
+    /// The muscle activations of `leg`'s last accepted solution (held ones on a held frame),
+    /// in the model's muscle order.
+    pub fn activations(&self, leg: Leg) -> &[f64] {
+        let w = &self.legs[leg.index()];
+        &w.last_good[..w.muscles.count]
+    }
+
+    /// Whether EMG informs `leg`'s solves (the leg the electrodes are on, with EMG mapped).
+    pub fn emg_informs(&self, leg: Leg) -> bool {
+        self.emg.is_some_and(|t| t.leg == leg)
     }
 
     /// Tells the solvers that `leg` was not solved this frame (swing, or no kinematics), so
@@ -500,7 +625,7 @@ impl StaticOptimisation {
             path,
             SolvePath::Warm | SolvePath::Cold | SolvePath::Clarabel
         ) {
-            let optimum = w.problem.objective(x);
+            let optimum = w.problem.objective(x) + w.cost_constant;
             envelope(
                 w,
                 contact.medial_n,
@@ -523,6 +648,7 @@ impl StaticOptimisation {
             envelope_n,
             envelope_approximate,
             clamped_coordinates: clamped,
+            emg_channels_used: w.emg_used,
         }
     }
 }
@@ -596,8 +722,9 @@ fn envelope(
         let mut solved = false;
         for _ in 0..ENVELOPE_SOLVES_PER_BOUND {
             let t = w.envelope_scale[side].max(1e-9).min(t_ceiling);
-            for (l, g) in w.problem.linear_mut().iter_mut().zip(&gradient[..n]) {
-                *l = sign * t * g;
+            let tilted = w.problem.linear_mut().iter_mut().zip(&w.base_linear[..n]);
+            for ((l, base), g) in tilted.zip(&gradient[..n]) {
+                *l = base + sign * t * g;
             }
             let limit = ENVELOPE_ITERATION_LIMIT.min(iterations_left);
             w.envelope[side].set_iteration_limit(limit);
@@ -605,7 +732,7 @@ fn envelope(
             iterations_left -= w.envelope[side].iterations().min(iterations_left);
             solved = status == QpStatus::Optimal;
             let Some(step) =
-                segment_to_budget(&w.problem, &w.last_good[..n], w.envelope[side].x(), budget)
+                segment_to_budget(&w.problem, &w.base_linear[..n], &w.last_good[..n], w.envelope[side].x(), budget)
             else {
                 break;
             };
@@ -625,7 +752,7 @@ fn envelope(
         approximate |= !certified_within_tolerance(certified, improvement);
         w.onset[1 + side].record(&w.envelope[side], w.envelope_scale[side], solved);
     }
-    w.problem.linear_mut()[..n].fill(0.0);
+    w.problem.linear_mut()[..n].copy_from_slice(&w.base_linear[..n]);
     (
         (
             bounds[0].min(medial_at_optimum),
@@ -659,11 +786,18 @@ struct BudgetStep {
 }
 
 /// The largest θ ≥ 0 for which x* + θ·(y − x*) is feasible for `p` and costs at most
-/// cost* + `budget` (cost = `p`'s quadratic part; the linear part is the envelope's tilt).
+/// cost* + `budget` (cost = `p`'s quadratic part and the EMG terms' linear part `cost_linear`;
+/// the rest of `p`'s linear part is the envelope's tilt).
 /// `None` when the data is not finite, or when y breaks an equality row (an iterate cut short
 /// may not hold them yet, and an optimal one must, to the solver's tolerance): the segment is
 /// then not feasible, and the bound must not come from it.
-fn segment_to_budget(p: &QpProblem, optimum: &[f64], y: &[f64], budget: f64) -> Option<BudgetStep> {
+fn segment_to_budget(
+    p: &QpProblem,
+    cost_linear: &[f64],
+    optimum: &[f64],
+    y: &[f64],
+    budget: f64,
+) -> Option<BudgetStep> {
     let n = p.n();
     let (h, lower, upper) = (p.hessian_diag(), p.lower(), p.upper());
     let gradient = p.in_row(0);
@@ -675,7 +809,7 @@ fn segment_to_budget(p: &QpProblem, optimum: &[f64], y: &[f64], budget: f64) -> 
     for i in 0..n {
         let d = y[i] - optimum[i];
         alpha += h[i] * d * d;
-        beta += h[i] * optimum[i] * d;
+        beta += (h[i] * optimum[i] + cost_linear.get(i).copied().unwrap_or(0.0)) * d;
         slope += gradient[i] * d;
         let limit = if d < 0.0 {
             (lower[i] - optimum[i]) / d
@@ -761,6 +895,7 @@ mod tests {
                 thigh_length_m: 0.4,
                 shank_length_m: 0.4,
             },
+            emg: EmgActivations::default(),
         }
     }
 
@@ -780,6 +915,56 @@ mod tests {
             StaticOptimisation::new(&cfg, model).unwrap(),
             ContactGeometry::from_config(&cfg.subject.knee),
         )
+    }
+
+    /// Static optimisation of the right leg with its medial gastrocnemius informed by EMG
+    /// channel 0 at `weight`.
+    fn emg_setup(weight: f64) -> (StaticOptimisation, ContactGeometry) {
+        let mut cfg = Config::default();
+        cfg.emg.weight = weight;
+        cfg.emg.leg = Some(crate::config::LegName::Right);
+        cfg.emg.muscles.insert("medgas".into(), vec!["med_gas".into()]);
+        let model = MuscleModel::embedded().unwrap();
+        (
+            StaticOptimisation::new(&cfg, model).unwrap(),
+            ContactGeometry::from_config(&cfg.subject.knee),
+        )
+    }
+
+    fn med_gas(so: &StaticOptimisation) -> usize {
+        let model = so.model();
+        emg_muscles(model, Leg::Right, "med_gas").next().unwrap()
+    }
+
+    #[test]
+    fn emg_pulls_its_muscle_towards_the_estimate_and_without_one_the_solve_is_plain() {
+        let (mut plain, geometry) = setup();
+        let load = late_stance_load();
+        let base = plain.solve_leg(Leg::Right, &load, &geometry, &mut || false);
+        let i = med_gas(&plain);
+        let a_plain = plain.activations(Leg::Right)[i];
+
+        let (mut informed, _) = emg_setup(10.0);
+        // No estimate yet: the same solve as without EMG, and no channel used.
+        let none = informed.solve_leg(Leg::Right, &load, &geometry, &mut || false);
+        assert_eq!(none.emg_channels_used, 0);
+        assert_eq!(none.contact, base.contact);
+        let mut emg = EmgActivations::default();
+        emg.activation[0] = (a_plain + 0.3).min(1.0);
+        emg.valid = 1;
+        let with = informed.solve_leg(Leg::Right, &LegLoadInput { emg, ..load }, &geometry, &mut || false);
+        assert_eq!(with.path, SolvePath::Warm);
+        assert_eq!(with.emg_channels_used, 1);
+        let a = informed.activations(Leg::Right)[i];
+        assert!(a > a_plain + 0.1 && a <= emg.activation[0], "{a_plain} → {a} (target {})", emg.activation[0]);
+        // The envelope still brackets the published medial force.
+        let (lo, hi) = with.envelope_n;
+        assert!(lo <= with.contact.medial_n && with.contact.medial_n <= hi, "{lo} {hi} {:?}", with.contact);
+        // Weight 0 reads the EMG but informs nothing.
+        let (mut off, _) = emg_setup(0.0);
+        assert!(!off.emg_informs(Leg::Right));
+        let zero = off.solve_leg(Leg::Right, &LegLoadInput { emg, ..load }, &geometry, &mut || false);
+        assert_eq!(zero.contact, base.contact);
     }
 
     #[test]
@@ -929,12 +1114,12 @@ mod tests {
         p.precompute();
         let optimum = [0.5, 0.5];
         let noise = [0.5 + f64::EPSILON, 0.5];
-        let step = segment_to_budget(&p, &optimum, &noise, 0.01).unwrap();
+        let step = segment_to_budget(&p, &[], &optimum, &noise, 0.01).unwrap();
         let moved = (step.slope * step.theta).abs();
         assert!(moved < 1e-6, "F_M moved {moved} along a noise direction");
         // A real direction along the row is still extended to the budget.
         let along = [0.6, 0.4];
-        let step = segment_to_budget(&p, &optimum, &along, 0.01).unwrap();
+        let step = segment_to_budget(&p, &[], &optimum, &along, 0.01).unwrap();
         // cost(θ) = ¼ + 0.01·θ², so θ = 1 at the budget: F_M = 0.6.
         assert!((step.theta - 1.0).abs() < 1e-9, "θ = {}", step.theta);
     }

@@ -102,6 +102,10 @@ pub const SOLVER_HELD: u32 = 4;
 /// Every solver failed and no earlier solution existed; forces are `point_contact_external`.
 pub const SOLVER_FAILED: u32 = 5;
 
+/// EMG informs this leg's static optimisation (`[emg]`), but no channel had a current
+/// estimate: the frame was solved without EMG (plain static optimisation).
+pub const EMG_MISSING: u32 = 1 << 24;
+
 /// Every frame-quality bit with its name, for logs, CSV readers and `--help` texts.
 pub const QUALITY_NAMES: &[(u32, &str)] = &[
     (NO_MUSCLES, "no_muscles"),
@@ -127,6 +131,7 @@ pub const QUALITY_NAMES: &[(u32, &str)] = &[
     (STREAM_OUTLIER, "stream_outlier"),
     (STREAM_RESTART, "stream_restart"),
     (POSE_IMPLAUSIBLE, "pose_implausible"),
+    (EMG_MISSING, "emg_missing"),
 ];
 
 /// The names of the bits set in `quality`, joined with `|`; `clean` for 0.

@@ -6,6 +6,7 @@ use std::io::{BufWriter, Write};
 use anyhow::Context;
 
 use genu_client::analysis;
+use genu_client::emg_gains::EmgGains;
 use genu_client::recording::Recording;
 use genu_client::trial::mot::write_sto;
 use genu_schemas::{Leg, flags};
@@ -21,7 +22,10 @@ pub fn run(args: AnalyzeArgs) -> anyhow::Result<()> {
     for note in &recording.notes {
         eprintln!("analyze: {note}");
     }
-    let result = analysis::analyze_with(&cfg, model, &recording)?;
+    let (result, gains) = analysis::analyze_emg(&cfg, model, &recording)?;
+    if let Some(g) = &gains {
+        print_emg_gains("analyze", g);
+    }
 
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
@@ -78,4 +82,18 @@ pub fn run(args: AnalyzeArgs) -> anyhow::Result<()> {
         );
     }
     Ok(())
+}
+
+/// The EMG calibration's result on stderr, with the `[emg.maximum_v]` lines genud takes to use
+/// the same normalisation live.
+pub fn print_emg_gains(verb: &str, g: &EmgGains) {
+    let state = if g.converged { "converged" } else { "not converged" };
+    eprintln!(
+        "{verb}: EMG gains calibrated on the trial in {} rounds ({state}); for genud's config:",
+        g.rounds
+    );
+    eprintln!("[emg.maximum_v]   # envelope of full activation, V (activation at the trial's peak)");
+    for ((label, maximum), gain) in g.maximum_v().zip(&g.gain) {
+        eprintln!("{label} = {maximum:.6e}   # {gain:.3}");
+    }
 }

@@ -23,7 +23,10 @@ pub fn run(args: ValidateArgs) -> anyhow::Result<()> {
     for note in &recording.notes {
         eprintln!("validate: {note}");
     }
-    let analysis = analysis::analyze_with(&cfg, model, &recording)?;
+    let (analysis, gains) = analysis::analyze_emg(&cfg, model, &recording)?;
+    if let Some(g) = &gains {
+        super::analyze::print_emg_gains("validate", g);
+    }
     let reference = validation::read_reference(&args.reference, &columns(&args))?;
     let leg = match args.leg {
         Some(l) => l.leg(),

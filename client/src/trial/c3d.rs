@@ -76,6 +76,20 @@ pub struct C3dData {
     /// powers, scalars: Vicon Nexus stores Plug-in Gait's results so), in file order. They
     /// are not in `markers`.
     pub model_outputs: Vec<ModelOutput>,
+    /// Every analog channel, plates' included, in file order, scaled to its units, at
+    /// `analog_rate_hz` (time of sample k: `forces.time_s[k]`).
+    pub analog: Vec<AnalogChannel>,
+}
+
+/// One analog channel of a C3D file (EMG, a sync pulse, a plate's raw channel).
+#[derive(Debug, Clone, PartialEq)]
+pub struct AnalogChannel {
+    /// `ANALOG:LABELS`, trimmed.
+    pub label: String,
+    /// `ANALOG:UNITS`, trimmed; empty when the file gives none.
+    pub unit: String,
+    /// The samples, (raw − offset) × scale × GEN_SCALE.
+    pub samples: Vec<f64>,
 }
 
 /// A model output stored as a C3D POINT entry and named by one of the POINT group's type
@@ -685,6 +699,8 @@ struct Layout {
     analog_offset: Vec<f64>,
     gen_scale: f64,
     analog_units: Vec<String>,
+    /// ANALOG:LABELS, one per channel (empty names where the file gives fewer).
+    analog_labels: Vec<String>,
 }
 
 impl Layout {
@@ -856,6 +872,10 @@ impl Layout {
         let analog_units = params
             .concat("ANALOG", "UNITS", Params::strings)?
             .unwrap_or_default();
+        let mut analog_labels = params
+            .concat("ANALOG", "LABELS", Params::strings)?
+            .unwrap_or_default();
+        analog_labels.resize(channels, String::new());
 
         Ok(Layout {
             data_offset: h.data_block.saturating_sub(1) * BLOCK,
@@ -877,6 +897,7 @@ impl Layout {
             analog_offset,
             gen_scale,
             analog_units,
+            analog_labels,
         })
     }
 
@@ -1514,7 +1535,17 @@ pub fn parse_c3d(data: &[u8], origin: &str) -> Result<C3dData, ReadError> {
     let time_s = (0..n_samples)
         .map(|i| t0 + i as f64 / layout.analog_rate_hz)
         .collect();
+    let analog = analog
+        .into_iter()
+        .enumerate()
+        .map(|(c, samples)| AnalogChannel {
+            label: layout.analog_labels[c].trim().to_string(),
+            unit: layout.analog_units.get(c).map_or("", |u| u.trim()).to_string(),
+            samples,
+        })
+        .collect();
     Ok(C3dData {
+        analog,
         markers,
         forces: ForceData {
             rate_hz: layout.analog_rate_hz,

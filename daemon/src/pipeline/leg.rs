@@ -80,6 +80,7 @@ impl Pipeline {
                 external_axial_n: external.total_n,
                 kam_nm: knee.kam_nm,
                 segment_lengths: SegmentLengths::from_poses(poses),
+                emg: self.emg_now,
             };
             self.last_static_inputs[i] = Some(input);
             let started_ns = clock.now_ns();
@@ -91,7 +92,7 @@ impl Pipeline {
                 iterations: so.iterations,
                 solve_ns: clock.now_ns().saturating_sub(started_ns),
             };
-            *quality |= self.solution_quality(&so);
+            *quality |= self.solution_quality(leg, &so);
             out.envelope_min_n = so.envelope_n.0;
             out.envelope_max_n = so.envelope_n.1;
             so.contact
@@ -112,8 +113,11 @@ impl Pipeline {
     }
 
     /// The bits a static-optimisation solution raises, and the fallback count it bumps.
-    fn solution_quality(&mut self, so: &LegSolution) -> u32 {
+    fn solution_quality(&mut self, leg: Leg, so: &LegSolution) -> u32 {
         let mut quality = 0;
+        if self.statics.emg_informs(leg) && so.emg_channels_used == 0 {
+            quality |= flags::EMG_MISSING;
+        }
         if so.path != SolvePath::Warm {
             quality |= flags::SOLVER_FALLBACK;
             self.counters.fallbacks += 1;

@@ -29,6 +29,7 @@ use crate::assign::PlateAssigner;
 use crate::config::Config;
 use crate::contact::{ContactGeometry, MlRatioModel};
 use crate::course::{CourseLimits, StreamCourse};
+use crate::emg::{EmgActivations, EmgProcessor, EmgSample, MAX_EMG_CHANNELS};
 use crate::filter::{BiquadCoefficients, RateEstimate};
 use crate::gait::{StanceDetector, StepAccumulator};
 use crate::kinematics::KinematicsHistory;
@@ -91,6 +92,9 @@ pub enum PipelineError {
     /// The static-optimisation problem could not be sized for the model.
     #[error("static optimisation: {0}")]
     Qp(#[from] QpError),
+    /// The configuration does not fit the model (said in full, with the key).
+    #[error("{0}")]
+    Config(String),
 }
 
 /// Frames counted per quality bit (index = bit position), for the bits in
@@ -167,6 +171,11 @@ struct LegState {
 
 /// The pipeline.
 pub struct Pipeline {
+    /// The EMG channels' processing, when `[emg]` maps any (EMG-informed static optimisation).
+    emg: Option<EmgProcessor>,
+    /// The EMG estimates current at the plate frame being processed.
+    emg_now: EmgActivations,
+    emg_max_age_ns: u64,
     legs_enabled: [bool; 2],
     geometry: ContactGeometry,
     ml_ratio: MlRatioModel,
@@ -233,6 +242,9 @@ impl Pipeline {
             max_joint_gap_m: s.max_joint_gap_m,
         };
         Ok(Pipeline {
+            emg: EmgProcessor::from_config(cfg),
+            emg_now: EmgActivations::default(),
+            emg_max_age_ns: (cfg.emg.max_age_ms * 1e6) as u64,
             statics: StaticOptimisation::new(cfg, model)?,
             last_static_inputs: [None, None],
             legs_enabled,
@@ -352,6 +364,29 @@ impl Pipeline {
         );
     }
 
+    /// Takes one EMG sample of every channel (`[emg]`'s channels in their order). Without
+    /// `[emg]` channels it is ignored.
+    pub fn push_emg(&mut self, sample: &EmgSample) {
+        if let Some(p) = &mut self.emg {
+            p.push(sample);
+        }
+    }
+
+    /// The EMG estimates the last plate frame was solved with.
+    pub fn emg_now(&self) -> &EmgActivations {
+        &self.emg_now
+    }
+
+    /// `leg`'s muscle activations in the last plate frame that solved it (model order).
+    pub fn muscle_activations(&self, leg: Leg) -> &[f64] {
+        self.statics.activations(leg)
+    }
+
+    /// Each EMG channel's envelope peak so far, V; `None` without `[emg]` channels.
+    pub fn emg_peaks_v(&self) -> Option<[f64; MAX_EMG_CHANNELS]> {
+        self.emg.as_ref().map(EmgProcessor::peaks_v)
+    }
+
     /// Processes one plate frame into exactly one knee-load frame, with no time limit
     /// (offline analysis, tests).
     pub fn process_plates(&mut self, input: &ForcePlateFrame) -> PlateOutput {
@@ -405,6 +440,12 @@ impl Pipeline {
 
         let mut any_stale = false;
         let mut all_quality = frame_quality;
+        self.emg_now = self
+            .emg
+            .as_ref()
+            .map_or_else(EmgActivations::default, |p| {
+                p.activations_at(input.t_ns, self.emg_max_age_ns)
+            });
         for leg in Leg::BOTH {
             let i = leg.index();
             if !self.legs_enabled[i] {
