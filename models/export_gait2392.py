@@ -4,7 +4,7 @@
 What it computes
 ----------------
 For every muscle of both legs of the OpenSim gait2392 model (the back/trunk muscles are
-skipped) it writes, into one JSON file (format ``genu-muscle-model/1``, README, Configuration):
+skipped) it writes, into one JSON file (format ``genu-muscle-model/2``, README, Configuration):
 
 * ``max_isometric_force_n`` (F0), read from the model;
 * ``crosses``: which of genu's five coordinates (hip_flexion, hip_adduction, hip_rotation,
@@ -13,6 +13,11 @@ skipped) it writes, into one JSON file (format ``genu-muscle-model/1``, README, 
   and verified against OpenSim's moment arms;
 * ``moment_arms``: a multivariate polynomial, in exactly the crossed coordinates, fitted to
   OpenSim's own ``Muscle.computeMomentArm(state, coordinate)`` about each crossed coordinate;
+* ``thelen2003``: the muscle's Thelen2003Muscle parameters (optimal fibre length, tendon slack
+  length, pennation at optimal, max contraction velocity and the curve shape factors), read
+  from the model, for genu's force-length-velocity functions;
+* ``musculotendon_length_m``: a polynomial for the path length l_MT(q) (``getLength``), fitted
+  like the moment arms; its derivative is checked against them (r = -dL/dq);
 * ``knee_line`` (knee-crossing muscles only): polynomials for the frontal-plane line of action
   at the knee, ``medial_offset_m`` u and ``axial_cosine`` c (definitions below);
 * ``segments``: thigh and shank lengths at the default pose;
@@ -94,7 +99,7 @@ from pathlib import Path
 import numpy as np
 import opensim as osim
 
-FORMAT = "genu-muscle-model/1"
+FORMAT = "genu-muscle-model/2"
 TOOL = "models/export_gait2392.py"
 COORDS = ["hip_flexion", "hip_adduction", "hip_rotation", "knee_angle", "ankle_angle"]
 # Ranges gait uses (degrees); knee_angle < 0 is flexion in gait2392.
@@ -227,6 +232,18 @@ class Poly:
     def __call__(self, q):
         return design(self.normalise(q), self.exps) @ self.coefs
 
+    def grad(self, q):
+        """d poly / dq for one state q (k,), in the units of the value per radian."""
+        x = self.normalise(q)[0]
+        out = np.zeros(len(self.vars))
+        for j in range(len(self.vars)):
+            e = self.exps[:, j]
+            lower = self.exps.copy()
+            lower[:, j] = np.maximum(e - 1, 0)
+            mono = np.prod(x[None, :] ** lower, axis=1)
+            out[j] = float(np.dot(self.coefs * e, mono)) / self.half[j]
+        return out
+
     def to_json(self):
         return {
             "vars": self.vars,
@@ -301,6 +318,29 @@ def fit_knee_offset(vars_, q_train, u_train, c_train, q_hold, u_hold, c_hold, c_
 
 # ----------------------------------------------------------------------------- model access
 
+def thelen_parameters(mu):
+    """The Thelen2003Muscle properties genu's force-length-velocity functions need (Thelen
+    2003, J Biomech Eng 125:70-77, as OpenSim 4 implements it), with units in the names."""
+    t = osim.Thelen2003Muscle.safeDownCast(mu)
+    if t is None:
+        raise SystemExit(f"{mu.getName()}: not a Thelen2003Muscle")
+    return {
+        "optimal_fiber_length_m": sig(t.getOptimalFiberLength()),
+        "tendon_slack_length_m": sig(t.getTendonSlackLength()),
+        "pennation_angle_at_optimal_rad": sig(t.getPennationAngleAtOptimalFiberLength()),
+        # in optimal fibre lengths per second
+        "max_contraction_velocity_per_s": sig(t.getMaxContractionVelocity()),
+        "kshape_active": sig(t.get_KshapeActive()),
+        "kshape_passive": sig(t.get_KshapePassive()),
+        "fmax_muscle_strain": sig(t.get_FmaxMuscleStrain()),
+        "fmax_tendon_strain": sig(t.get_FmaxTendonStrain()),
+        "af": sig(t.get_Af()),
+        "flen": sig(t.get_Flen()),
+        "fv_linear_extrap_threshold": sig(t.get_fv_linear_extrap_threshold()),
+        "maximum_pennation_angle_rad": sig(t.get_maximum_pennation_angle()),
+    }
+
+
 class Gait2392:
     def __init__(self, path):
         # OpenSim would otherwise write opensim.log into the working directory (repo root).
@@ -370,6 +410,7 @@ class Gait2392:
                 "group": GROUPS[base], "f0": mu.getMaxIsometricForce(),
                 "joints": joints, "crosses": crosses, "obj": mu,
                 "knee": "knee" in joints, "switches": switches,
+                "thelen": thelen_parameters(mu),
             })
         return out
 
@@ -475,6 +516,7 @@ def evaluate_set(g, muscles, vars_, Q, label):
     """Realise each sample once (both legs), evaluate all muscles of the set on it."""
     n = len(Q)
     out = {m["name"]: {"ma": np.zeros((n, len(vars_))), "u": np.zeros(n), "c": np.zeros(n),
+                       "L": np.zeros(n),
                        "extrap": np.zeros(n, dtype=bool)} for m in muscles}
     g.zero_all()
     t0 = time.time()
@@ -486,11 +528,24 @@ def evaluate_set(g, muscles, vars_, Q, label):
                 o["u"][i], o["c"][i], o["extrap"][i], _, _ = g.knee_line(m)
             for j, v in enumerate(vars_):
                 o["ma"][i, j] = g.moment_arm(m, v)
+            o["L"][i] = g.path_length(m)
         if (i + 1) % 500 == 0:
             print(f"    {label}: {i + 1}/{n} samples ({time.time() - t0:.0f} s)",
                   file=sys.stderr, flush=True)
     g.zero_all()
     return out
+
+
+def check_length(f, m, qv, exact, errs, diag):
+    """At a check state: the fitted l_MT against OpenSim's, and -d(l_MT fit)/dq against the
+    fitted moment arms (the two fits are independent; OpenSim's r = -dL/dq ties them)."""
+    ma_all, rec = exact
+    errs["L"] = max(errs.get("L", 0.0), abs(f["L"][0](qv)[0] - rec["musculotendon_length_m"]))
+    grad = f["L"][0].grad(qv)
+    for j, v in enumerate(m["crosses"]):
+        r_fit = f["ma"][v][0](qv)[0]
+        diag["dldq"].append((m["name"], v, abs(-grad[j] - r_fit)))
+        diag["dldq_exact"].append((m["name"], v, abs(-grad[j] - ma_all[v])))
 
 
 # ----------------------------------------------------------------------------- JSON output
@@ -585,6 +640,8 @@ def main():
                 f["ma"][v] = (poly, r, mx)
                 f["deg"][v] = deg
                 f["tables"][v] = tab
+            # l_MT(q): same basis, same degree rule and targets as the moment arms
+            f["L"] = fit_quantity(vars_, Qt, ot[n]["L"], Qh, oh[n]["L"], "length")
             if m["knee"]:
                 f["c"] = fit_quantity(vars_, Qt, ot[n]["c"], Qh, oh[n]["c"], "cosine")
                 f["u"], f["u_all"] = fit_knee_offset(vars_, Qt, ot[n]["u"], ot[n]["c"],
@@ -600,7 +657,8 @@ def main():
     Qc = np.vstack([np.zeros((1, 5)), to_rad_samples(latin_hypercube(rng_c, N_CHECKS - 1, 5),
                                                       COORDS)])
     checks = []
-    diag = {"fd": [], "pfd_angle": [], "pfd_dz": [], "cross": [], "check_err": {}}
+    diag = {"fd": [], "pfd_angle": [], "pfd_dz": [], "cross": [], "check_err": {},
+            "dldq": [], "dldq_exact": []}
     g.zero_all()
     for leg, suf, _ in LEGS:
         mine = [m for m in leg_muscles if m["suffix"] == suf]
@@ -612,7 +670,8 @@ def main():
             for m in mine:
                 ma_all = {v: g.moment_arm(m, v) for v in COORDS}
                 rec = {"moment_arms_m": {v: sig(ma_all[v]) for v in m["crosses"]},
-                       "medial_offset_m": None, "axial_cosine": None}
+                       "medial_offset_m": None, "axial_cosine": None,
+                       "musculotendon_length_m": sig(g.path_length(m))}
                 for v in COORDS:
                     if v not in m["crosses"]:
                         diag["cross"].append((m["name"], v, abs(ma_all[v])))
@@ -651,6 +710,7 @@ def main():
                     errs["u"] = max(errs["u"], abs(cf * uf - ce * ue))  # as fitted: c*u
                     errs["c"] = max(errs["c"], abs(cf - ce))
                     errs["w"] = max(errs.get("w", 0.0), abs(f["w"][0](qv)[0] - ce * ue))
+                check_length(f, m, qv, exact[m["name"]], errs, diag)
             checks.append(entry)
     g.zero_all()
     t_checked = time.time()
@@ -667,6 +727,8 @@ def main():
             "medial_offset_max_m": sig(f["u_all"][1], 4) if m["knee"] else None,
             "axial_cosine_rms": sig(f["c"][1], 4) if m["knee"] else None,
             "axial_cosine_max": sig(f["c"][2], 4) if m["knee"] else None,
+            "musculotendon_length_rms_m": sig(f["L"][1], 4),
+            "musculotendon_length_max_m": sig(f["L"][2], 4),
         }
         muscles_json.append({
             "name": m["name"], "leg": m["leg"], "group": m["group"],
@@ -675,6 +737,8 @@ def main():
             "moment_arms": {v: f["ma"][v][0].to_json() for v in m["crosses"]},
             "knee_line": ({"medial_offset_m": f["u"][0].to_json(),
                            "axial_cosine": f["c"][0].to_json()} if m["knee"] else None),
+            "thelen2003": m["thelen"],
+            "musculotendon_length_m": f["L"][0].to_json(),
             "fit": fit,
         })
         if m["knee"] and not args.without_frontal_moment:
@@ -714,6 +778,62 @@ def main():
 
 # ----------------------------------------------------------------------------- report
 
+def rigid_tendon_fiber_length(th, lmt):
+    """Normalised fibre length under a rigid tendon and constant-thickness pennation (the
+    fibre's projection on the tendon is l_MT - l_ts, its height l_opt sin(alpha_opt))."""
+    h = th["optimal_fiber_length_m"] * math.sin(th["pennation_angle_at_optimal_rad"])
+    x = lmt - th["tendon_slack_length_m"]
+    return math.sqrt(h * h + x * x) / th["optimal_fiber_length_m"]
+
+
+def report_lengths(P, right, fits, diag, hold, g):
+    """l_MT fit table, the derivative check against the moment arms, and the gastrocnemii's
+    and soleus's normalised fibre lengths over a walking-like range."""
+    mm = 1e3
+    P("\n## musculotendon length l_MT(q) fits (held-out)\n")
+    P("| muscle | vars | degree | terms | RMS mm | max mm | l_opt m | l_ts m | l_MT range m |")
+    P("|---|---|---|---|---|---|---|---|---|")
+    n_ok = 0
+    for m in right:
+        poly, r, mx, deg, _ = fits[m["name"]]["L"]
+        vars_, _, oh = hold(m)
+        flag = " **x**" if (r > 0.5e-3 or mx > 2e-3) else ""
+        n_ok += not flag
+        th = m["thelen"]
+        P(f"| {m['name'][:-2]} | {len(vars_)} | {deg} | {len(poly.coefs)} | {r * mm:.3f} | "
+          f"{mx * mm:.2f}{flag} | {th['optimal_fiber_length_m']:.4f} | "
+          f"{th['tendon_slack_length_m']:.4f} | {oh['L'].min():.4f} … {oh['L'].max():.4f} |")
+    worst = max(fits[m["name"]]["L"][2] for m in right)
+    P(f"\n{n_ok}/{len(right)} l_MT fits per leg meet RMS <= 0.5 mm and max <= 2 mm; worst held-out "
+      f"max {worst * mm:.3f} mm; median RMS "
+      f"{np.median([fits[m['name']]['L'][1] for m in right]) * mm:.3f} mm.")
+    terms = sum(len(fits[m["name"]]["L"][0].coefs) for m in right)
+    P(f"l_MT polynomial terms per leg: {terms}.")
+    ce = diag["check_err"]
+    wl = max(ce, key=lambda n: ce[n]["L"])
+    P(f"\nAt the check states (both legs): max |l_MT fit − exact| {ce[wl]['L'] * mm:.3f} mm ({wl}).")
+    d, de = diag["dldq"], diag["dldq_exact"]
+    wd, wde = max(d, key=lambda t: t[2]), max(de, key=lambda t: t[2])
+    P(f"Consistency r = −dL/dq at the check states ({len(d)} muscle-coordinate values): "
+      f"|−d(l_MT fit)/dq − r fit| max {wd[2] * mm:.3f} mm ({wd[0]} {wd[1]}), median "
+      f"{np.median([t[2] for t in d]) * mm:.3f} mm; against OpenSim's exact r: max "
+      f"{wde[2] * mm:.3f} mm ({wde[0]} {wde[1]}), median {np.median([t[2] for t in de]) * mm:.3f} mm.")
+
+    P("\n### normalised fibre length (rigid tendon, exact OpenSim l_MT), hip 0\n")
+    knees, ankles = (0, -20, -40, -60), (-20, -10, 0, 10, 20)
+    P("| muscle | knee ° \\ ankle ° | " + " | ".join(f"{a:+d}" for a in ankles) + " |")
+    P("|---|---|" + "---|" * len(ankles))
+    for base in ("med_gas_r", "lat_gas_r", "soleus_r"):
+        m = next(x for x in right if x["name"] == base)
+        for k in knees if "gas" in base else (0,):
+            cells = []
+            for a in ankles:
+                g.zero_all()
+                g.set_q({"knee_angle": math.radians(k), "ankle_angle": math.radians(a)}, ("r",))
+                cells.append(f"{rigid_tendon_fiber_length(m['thelen'], g.path_length(m)):.2f}")
+            P(f"| {base[:-2]} | {k if 'gas' in base else 'any'} | " + " | ".join(cells) + " |")
+    g.zero_all()
+
 def verify_json(text):
     """Re-read the written file, check the schema invariants the Rust loader relies on, and
     evaluate every exported polynomial at the check states (what the Rust test will do)."""
@@ -734,7 +854,7 @@ def verify_json(text):
             assert P["vars"] == m["crosses"] and len(P["exponents"]) == len(P["coefficients"])
         assert (m["knee_line"] is not None) == ("knee_angle" in m["crosses"])
     ratios = []
-    worst = {"ma": (0.0, ""), "cu": (0.0, ""), "c": (0.0, "")}
+    worst = {"ma": (0.0, ""), "cu": (0.0, ""), "c": (0.0, ""), "L": (0.0, "")}
     for ch in doc["checks"]:
         for n, rec in ch["muscles"].items():
             m = by_name[n]
@@ -755,11 +875,17 @@ def verify_json(text):
             e = abs(c - rec["axial_cosine"])
             ratios.append(e / m["fit"]["axial_cosine_max"])
             worst["c"] = max(worst["c"], (e, n))
+        for n, rec in ch["muscles"].items():
+            m = by_name[n]
+            q = [ch["q_rad"][C.index(v)] for v in m["crosses"]]
+            e = abs(ev(m["musculotendon_length_m"], q) - rec["musculotendon_length_m"])
+            ratios.append(e / m["fit"]["musculotendon_length_max_m"])
+            worst["L"] = max(worst["L"], (e, n))
     print(f"- schema invariants hold; {len(doc['checks'])} check states, "
           f"{sum(len(ch['muscles']) for ch in doc['checks'])} muscle entries, {len(ratios)} values")
     print(f"- max |fitted − exact|: moment arm {worst['ma'][0] * 1e3:.2f} mm ({worst['ma'][1]}), "
           f"c·u {worst['cu'][0] * 1e3:.2f} mm ({worst['cu'][1]}), c {worst['c'][0]:.4f} "
-          f"({worst['c'][1]})")
+          f"({worst['c'][1]}), l_MT {worst['L'][0] * 1e3:.2f} mm ({worst['L'][1]})")
     print(f"- largest ratio of a check error to that quantity's held-out max (fit.*_max): "
           f"{max(ratios):.2f}; {sum(r > 1 for r in ratios)} of {len(ratios)} values exceed 1 "
           f"(a Rust test comparing at these states needs a tolerance of at least "
@@ -906,6 +1032,8 @@ def report(leg_muscles, data, fits, diag, Qc, g, text, args, set_defs, times):
     kterms = sum(len(fits[m["name"]][k][0].coefs) for m in right if m["knee"] for k in ("u", "c"))
     P(f"\nPolynomial terms per leg: moment arms {terms}, knee line {kterms} "
       f"(total {terms + kterms}).")
+
+    report_lengths(P, right, fits, diag, hold, g)
 
     P("\n## conditional path points switching inside the ranges\n")
     for m in right:

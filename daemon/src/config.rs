@@ -80,7 +80,7 @@ pub struct SubjectConfig {
     pub height_m: f64,
     /// Legs to compute. Default both.
     pub legs: Vec<LegName>,
-    /// Muscle model file (`genu-muscle-model/1` JSON, as `models/export_gait2392.py` writes),
+    /// Muscle model file (`genu-muscle-model/2` or `/1` JSON, as `models/export_gait2392.py` writes),
     /// relative to the config file. Default: the embedded gait2392 model.
     pub model: Option<String>,
     /// How the quadriceps pass the knee: `per_muscle` (default: each keeps its own gait2392
