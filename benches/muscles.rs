@@ -1,5 +1,6 @@
 //! One leg's muscle-model evaluation (43 gait2392 muscles: moment arms about every crossed
-//! coordinate and the knee line of action), at gait-like joint states.
+//! coordinate, the knee line of action and, where asked, the musculotendon lengths), at
+//! gait-like joint states.
 
 #![allow(clippy::expect_used, reason = "a bench has no input to recover from")]
 
@@ -25,6 +26,7 @@ fn bench(c: &mut Criterion) {
         })
         .collect();
     let mut k = 0;
+    // Everything, musculotendon lengths included.
     c.bench_function("muscles: evaluate one leg (43 muscles)", |b| {
         b.iter(|| {
             k = (k + 1) % states.len();
@@ -50,6 +52,25 @@ fn bench(c: &mut Criterion) {
             b.iter(|| {
                 k = (k + 1) % states.len();
                 model.evaluate_selected(
+                    Leg::Right,
+                    std::hint::black_box(&states[k]),
+                    QuadricepsLine::PerMuscle,
+                    &Scaling::NONE,
+                    selected,
+                    &mut out,
+                );
+                std::hint::black_box(&out);
+            })
+        },
+    );
+    // The same, plus each muscle's musculotendon length: what force–length–velocity scaling
+    // will ask for.
+    c.bench_function(
+        "muscles: evaluate one leg, static-optimisation outputs and lengths",
+        |b| {
+            b.iter(|| {
+                k = (k + 1) % states.len();
+                model.evaluate_with_lengths(
                     Leg::Right,
                     std::hint::black_box(&states[k]),
                     QuadricepsLine::PerMuscle,

@@ -96,3 +96,48 @@ fn count_allocations(corrupted: bool) {
         hot.len()
     );
 }
+
+/// What force–length–velocity scaling will add to a frame: the lengths in the muscle
+/// evaluation and each muscle's strength. Neither may allocate.
+#[test]
+fn muscle_lengths_and_strength_allocate_nothing() {
+    use genu_daemon::muscles::{
+        LegMuscles, MuscleModel, MuscleOutputs, QuadricepsLine, Scaling, physiology,
+    };
+    use genu_schemas::Leg;
+    let model = MuscleModel::embedded().unwrap();
+    let mut out = LegMuscles::default();
+    let q = [0.2, 0.05, 0.0, -0.4, 0.1];
+    let run = |out: &mut LegMuscles| {
+        let mut total = 0.0;
+        for leg in Leg::BOTH {
+            model.evaluate_with_lengths(
+                leg,
+                &q,
+                QuadricepsLine::PerMuscle,
+                &Scaling::NONE,
+                MuscleOutputs::ALL,
+                out,
+            );
+            for (m, s) in model.muscles(leg).iter().zip(out.as_slice()) {
+                let p = m.thelen2003.unwrap();
+                let v = -s.moment_arms_m[3] * 2.0;
+                total +=
+                    physiology::strength(&p, s.max_isometric_force_n, s.musculotendon_length_m, v)
+                        .active_n;
+            }
+        }
+        total
+    };
+    run(&mut out);
+    let before = alloc_count::genu_allocations();
+    alloc_count::count_this_thread();
+    let total = std::hint::black_box(run(&mut out));
+    alloc_count::stop_counting_this_thread();
+    let allocations = alloc_count::genu_allocations() - before;
+    assert!(total > 0.0);
+    assert_eq!(
+        allocations, 0,
+        "lengths and strength allocated {allocations} times"
+    );
+}

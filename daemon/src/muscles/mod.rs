@@ -230,7 +230,8 @@ impl Muscle {
     }
 
     /// Its state from the leg's terms and the monomial table at the frame's coordinates.
-    #[inline]
+    /// Always inlined: it runs 43 times per leg and frame, and as a call it cost measurably.
+    #[inline(always)]
     fn evaluate(
         &self,
         terms: &Terms,
