@@ -12,15 +12,16 @@ use genu_schemas::Leg;
 
 use crate::config::{KneeConfig, MlRatioPreset};
 
-/// Contact-point geometry in the shank frame (docs/conventions.md): medial point at −s·d_M·ẑ, lateral
-/// at +s·d_L·ẑ, at knee-centre height, and the plateau normal.
+/// Contact-point geometry in the shank frame (docs/conventions.md): the medial point d_M and
+/// the lateral point d_L from the knee centre along the plateau's medio-lateral line, and the
+/// plateau's tilt. Untilted, the points are −s·d_M·ẑ and +s·d_L·ẑ, at knee-centre height.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ContactGeometry {
     /// d_M, m.
     pub medial_offset_m: f64,
     /// d_L, m.
     pub lateral_offset_m: f64,
-    /// Plateau tilt θ about x̂, rad, varus positive.
+    /// Plateau tilt θ about x̂ through the knee centre, rad, varus positive.
     pub plateau_tilt_rad: f64,
 }
 
@@ -39,6 +40,22 @@ impl ContactGeometry {
     pub fn plateau_normal(&self, leg: Leg) -> Vector3<f64> {
         let (sin, cos) = self.plateau_tilt_rad.sin_cos();
         Vector3::new(0.0, cos, leg.side_sign() * sin)
+    }
+
+    /// The plateau's medio-lateral line, pointing laterally: ẑ·s turned with the normal,
+    /// ℓ = −sin θ·ŷ + s·cos θ·ẑ (ℓ ⟂ n; varus lowers the lateral side).
+    pub fn plateau_lateral(&self, leg: Leg) -> Vector3<f64> {
+        let (sin, cos) = self.plateau_tilt_rad.sin_cos();
+        Vector3::new(0.0, -sin, leg.side_sign() * cos)
+    }
+
+    /// The medial and lateral contact points in the shank frame, m: −d_M·ℓ and +d_L·ℓ. They
+    /// ride on the tilted plateau (Lerner 2015, Fig. 1: the compartments are welded to the
+    /// tibial plateau body, which θ₂ rotates), so a varus tilt moves the lateral point
+    /// d_L·(1 − cos θ) towards the knee centre's vertical and d_L·sin θ down.
+    pub fn contact_points_m(&self, leg: Leg) -> (Vector3<f64>, Vector3<f64>) {
+        let l = self.plateau_lateral(leg);
+        (-self.medial_offset_m * l, self.lateral_offset_m * l)
     }
 }
 
@@ -68,17 +85,20 @@ impl ContactForces {
 /// moment the contact pair must carry, `frontal_moment_nm` (KAM plus the muscles' frontal
 /// moment, s-signed like KAM).
 ///
-/// Moment balance about the knee centre in the frontal plane (Winby 2009; Lerner 2015):
-/// d_M·F_M − d_L·F_L = M/n_y and F_M + F_L = F_tot, so
-/// F_M = (d_L·F_tot + M/n_y)/(d_M + d_L) — docs/static-optimisation.md with n_y = cos θ.
+/// Force sum along n and moment balance about x̂ through the knee centre (Winby 2009; Lerner
+/// 2015, Fig. 1): F_M + F_L = F_tot and d_M·F_M − d_L·F_L = M, so
+/// F_M = (d_L·F_tot + M)/(d_M + d_L) (docs/estimators.md). The tilt does not enter here: the
+/// points lie on the plateau's line ℓ through the knee centre and the forces act along its
+/// normal n ⟂ ℓ, so each force's moment arm about the knee centre is its point's distance
+/// along ℓ, d_M or d_L, whatever θ is (s·x̂·(ℓ × n) = −1). θ enters through F_tot, the load's
+/// component along n.
 pub fn split_point_contact(
     geometry: &ContactGeometry,
     total_n: f64,
     frontal_moment_nm: f64,
 ) -> ContactForces {
-    let ny = geometry.plateau_tilt_rad.cos();
     let d = geometry.medial_offset_m + geometry.lateral_offset_m;
-    let medial = (geometry.lateral_offset_m * total_n + frontal_moment_nm / ny) / d;
+    let medial = (geometry.lateral_offset_m * total_n + frontal_moment_nm) / d;
     ContactForces {
         medial_n: medial,
         lateral_n: total_n - medial,
@@ -86,9 +106,34 @@ pub fn split_point_contact(
     }
 }
 
+impl ContactForces {
+    /// The pair with a compartment that would pull (F < 0) lifted off: that compartment
+    /// carries 0 and the other the whole compressive load, and neither carries a load that
+    /// is not compressive (F_tot ≤ 0). A contact can only push. Static optimisation keeps
+    /// the primary's compartments ≥ 0 by recruiting muscles (docs/static-optimisation.md,
+    /// "Compartment forces ≥ 0"); an estimate without muscles can only let the compartment
+    /// open, leaving the rest of the frontal moment to the collateral ligament on the open
+    /// side, as the radiograph models with lift-off do (Kettelkamp 1972; Minns 1981).
+    /// Compressive pairs are returned unchanged, bit for bit.
+    pub fn lifted_off(self) -> ContactForces {
+        let load = self.total_n.max(0.0);
+        if self.medial_n >= 0.0 && self.lateral_n >= 0.0 {
+            return self;
+        }
+        let medial = self.medial_n.clamp(0.0, load);
+        ContactForces {
+            medial_n: medial,
+            lateral_n: load - medial,
+            total_n: self.total_n,
+        }
+    }
+}
+
 /// `point_contact_external`: muscles assumed to pass through the knee centre, so the contact
 /// carries exactly the GRF's axial component and KAM (F/2 ± KAM/d for symmetric points, as
 /// OpenCap and opensim-core's simple models do). `force_shank_n` is the GRF in the shank frame.
+/// Unclamped: `total_n` is the load along n that static optimisation starts from; what is
+/// published is [`ContactForces::lifted_off`].
 pub fn point_contact_external(
     geometry: &ContactGeometry,
     leg: Leg,
@@ -193,6 +238,57 @@ mod tests {
         assert!(g.plateau_normal(Leg::Right).z > 0.0);
         assert!(g.plateau_normal(Leg::Left).z < 0.0);
         assert!((g.plateau_normal(Leg::Right).norm() - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_tilted_plateau_balances_the_moment_about_the_knee_centre_with_its_points() {
+        // Lerner 2015, Fig. 1: the contact forces act along the tilted plateau's normal at
+        // points that ride on the plateau. Their frontal moment about the knee centre must be
+        // the moment the pair carries, and their sum along n the load, for any tilt and leg.
+        // The former M/cos θ balanced points left on ẑ, which a tilted plateau does not have.
+        for leg in Leg::BOTH {
+            for tilt_deg in [-8.0f64, -3.0, 0.0, 4.0, 10.0] {
+                let g = ContactGeometry {
+                    medial_offset_m: 0.023,
+                    lateral_offset_m: 0.017,
+                    plateau_tilt_rad: tilt_deg.to_radians(),
+                };
+                let (total, moment) = (1800.0, 38.0);
+                let f = split_point_contact(&g, total, moment);
+                let n = g.plateau_normal(leg);
+                let (p_m, p_l) = g.contact_points_m(leg);
+                let carried = p_m.cross(&(f.medial_n * n)) + p_l.cross(&(f.lateral_n * n));
+                // s-signed like KAM: the pair's moment about x̂ on the tibia.
+                let frontal = leg.side_sign() * carried.x;
+                assert!(
+                    (frontal - moment).abs() < 1e-9,
+                    "{leg:?} {tilt_deg}°: {frontal}"
+                );
+                assert!((f.medial_n + f.lateral_n - total).abs() < 1e-9);
+                assert!(carried.y.abs() < 1e-12 && carried.z.abs() < 1e-12);
+                // The points stay d_M and d_L from the knee centre, on the plateau.
+                assert!((p_m.norm() - 0.023).abs() < 1e-15 && p_l.dot(&n).abs() < 1e-15);
+            }
+        }
+    }
+
+    #[test]
+    fn external_estimate_lifts_a_pulling_compartment_off() {
+        // Heel strike: 150 N along the tibia with a 12 N·m KAM needs F_L = 75 − 300 N < 0.
+        let g = generic();
+        let raw = point_contact_external(&g, Leg::Left, &Vector3::new(0.0, 150.0, 0.0), 12.0);
+        assert!(raw.lateral_n < 0.0);
+        let f = raw.lifted_off();
+        assert_eq!((f.medial_n, f.lateral_n, f.total_n), (150.0, 0.0, 150.0));
+        // An abduction moment lifts the medial side instead.
+        let f = split_point_contact(&g, 150.0, -12.0).lifted_off();
+        assert_eq!((f.medial_n, f.lateral_n), (0.0, 150.0));
+        // A load that is not compressive is carried by neither.
+        let f = split_point_contact(&g, -40.0, 3.0).lifted_off();
+        assert_eq!((f.medial_n, f.lateral_n, f.total_n), (0.0, 0.0, -40.0));
+        // A compressive pair is untouched, bit for bit.
+        let ok = split_point_contact(&g, 2000.0, 25.0);
+        assert_eq!(ok.lifted_off(), ok);
     }
 
     #[test]

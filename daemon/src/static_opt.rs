@@ -336,7 +336,6 @@ impl StaticOptimisation {
         };
         let (dm, dl) = (geometry.medial_offset_m, geometry.lateral_offset_m);
         let d = dm + dl;
-        let ny = geometry.plateau_tilt_rad.cos();
         let same_rows = w.rows_from.is_some_and(|k| {
             k.q_rad == load.q_rad && k.scaling == scaling && k.geometry == *geometry
         });
@@ -364,14 +363,15 @@ impl StaticOptimisation {
                     };
                 }
             }
-            // F_M = (d_L·F_tot + M/n_y)/d ≥ 0 and F_L = (d_M·F_tot − M/n_y)/d ≥ 0, with
-            // F_tot = F_ext + Σ F0·a·c and M = KAM + Σ F0·a·w (contact::split_point_contact).
+            // F_M = (d_L·F_tot + M)/d ≥ 0 and F_L = (d_M·F_tot − M)/d ≥ 0, with
+            // F_tot = F_ext + Σ F0·a·c and M = KAM + Σ F0·a·w (contact::split_point_contact;
+            // the plateau tilt is already in F_ext, the GRF along the tilted normal).
             // F_M ≥ 0 is row 0 (lever d_L, +M), F_L ≥ 0 is row 1 (lever d_M, −M).
             for (r, lever, sign) in [(0, dl, 1.0), (1, dm, -1.0)] {
                 let row = w.problem.in_row_mut(r);
                 for (i, s) in w.muscles.as_slice().iter().enumerate() {
                     row[i] = s.max_isometric_force_n
-                        * (lever * s.knee_axial_cosine + sign * s.knee_frontal_moment_arm_m / ny)
+                        * (lever * s.knee_axial_cosine + sign * s.knee_frontal_moment_arm_m)
                         / d;
                 }
                 row[m..m + self.row_count].fill(0.0);
@@ -387,8 +387,7 @@ impl StaticOptimisation {
             w.problem.b_eq_mut()[k] = -load.external_moments_nm[j];
         }
         for (r, lever, sign) in [(0, dl, 1.0), (1, dm, -1.0)] {
-            w.problem.b_in_mut()[r] =
-                -(lever * load.external_axial_n + sign * load.kam_nm / ny) / d;
+            w.problem.b_in_mut()[r] = -(lever * load.external_axial_n + sign * load.kam_nm) / d;
         }
         for g in w.problem.linear_mut().iter_mut() {
             *g = 0.0;
@@ -488,7 +487,8 @@ impl StaticOptimisation {
         }
         let reserve_moment_nm = reserve_moments_nm.iter().map(|r| r.abs()).sum();
         let contact = if path == SolvePath::Failed {
-            split_point_contact(geometry, load.external_axial_n, load.kam_nm)
+            // `point_contact_external` as published: a compartment that would pull lifts off.
+            split_point_contact(geometry, load.external_axial_n, load.kam_nm).lifted_off()
         } else {
             split_point_contact(
                 geometry,

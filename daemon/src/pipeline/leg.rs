@@ -72,8 +72,11 @@ impl Pipeline {
         let contact = if loads.has_plate[i] {
             let external =
                 point_contact_external(&self.geometry, leg, &knee.force_shank_n, knee.kam_nm);
-            out.alternatives.external_medial_n = external.medial_n;
-            out.alternatives.external_lateral_n = external.lateral_n;
+            // Published lifted off, as a contact can only push (docs/estimators.md); the QP
+            // below starts from the unclamped axial load and keeps its own compartments ≥ 0.
+            let published = external.lifted_off();
+            out.alternatives.external_medial_n = published.medial_n;
+            out.alternatives.external_lateral_n = published.lateral_n;
             let input = LegLoadInput {
                 q_rad: angles.to_array(),
                 external_moments_nm: moments,
