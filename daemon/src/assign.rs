@@ -8,11 +8,25 @@
 //! nearest to both. A foot counts only within `cop_foot_max_m` of the COP: when the one foot
 //! whose position is known is far from a loading (the other foot's pose is missing), the
 //! loading stays undecided, frame by frame, until a foot is near it, rather than going to the
-//! only foot there is.
+//! only foot there is. While one foot's pose is lost, the other owns a loading only within
+//! [`LONE_FOOT_REACH_M`] of its ankle: the reach of its own sole, short of where the other
+//! foot stands a step away. A foot's position is its ankle centre, from the foot's own pose:
+//! a lost thigh does not lose the foot.
 
 use genu_schemas::{Leg, MAX_PLATES};
 
 use crate::config::{PlateMapping, PlateTarget};
+
+/// How far from its ankle centre a foot's own load may lie when it is the only foot whose
+/// pose is known, m (horizontal). A COP stays under the sole: from the heel, some 0.05–0.08 m
+/// behind the ankle centre, to the toes, 0.15–0.20 m ahead of it for a foot 0.15 × body height
+/// long (0.27 m at 1.8 m), and within the foot's half-width either side; a loading is decided
+/// at its onset, at the heel. The other foot stands a step away: its heel strikes a step
+/// length ahead of this ankle (0.5–0.8 m in walking, 0.35 m in a short shuffling step), its
+/// toe-off lies that far behind. 0.25 m takes the whole sole and leaves the other foot's
+/// loadings undecided (`plate_unassigned`) rather than given to the wrong leg, as the right
+/// foot took both left plates when the left thigh's pose was lost.
+pub const LONE_FOOT_REACH_M: f64 = 0.25;
 
 /// Per-plate assignment state.
 #[derive(Debug, Clone, Copy)]
@@ -91,16 +105,30 @@ fn nearest_leg(
     ankles_xy: [Option<[f64; 2]>; 2],
     max_distance_m: f64,
 ) -> Option<Leg> {
+    let distance = |a: [f64; 2]| (a[0] - cop_xy[0]).hypot(a[1] - cop_xy[1]);
     // A foot farther than the limit is no candidate (a NaN distance is none either).
-    let distance = |a: Option<[f64; 2]>| {
-        a.map(|p| (p[0] - cop_xy[0]).hypot(p[1] - cop_xy[1]))
-            .filter(|d| *d <= max_distance_m)
-    };
-    match (distance(ankles_xy[0]), distance(ankles_xy[1])) {
-        (Some(r), Some(l)) => Some(if r <= l { Leg::Right } else { Leg::Left }),
-        (Some(_), None) => Some(Leg::Right),
-        (None, Some(_)) => Some(Leg::Left),
-        (None, None) => None,
+    let within = |a: [f64; 2], limit: f64| Some(distance(a)).filter(|d| *d <= limit);
+    match ankles_xy {
+        [Some(r), Some(l)] => match (within(r, max_distance_m), within(l, max_distance_m)) {
+            (Some(r), Some(l)) => Some(if r <= l { Leg::Right } else { Leg::Left }),
+            (Some(_), None) => Some(Leg::Right),
+            (None, Some(_)) => Some(Leg::Left),
+            (None, None) => None,
+        },
+        // The other foot could be anywhere: only a load under this foot's sole is its own.
+        [Some(r), None] => within(r, max_distance_m.min(LONE_FOOT_REACH_M)).map(|_| Leg::Right),
+        [None, Some(l)] => within(l, max_distance_m.min(LONE_FOOT_REACH_M)).map(|_| Leg::Left),
+        [None, None] => None,
+    }
+}
+
+/// The legs that might own a loading `auto` left undecided, `[right, left]`: those whose
+/// foot's pose is unknown, or both when both are known and neither is near it. Their stance
+/// detection must not take the unknown load for swing.
+pub fn possible_owners(ankles_xy: [Option<[f64; 2]>; 2]) -> [bool; 2] {
+    match ankles_xy {
+        [Some(_), Some(_)] => [true, true],
+        [r, l] => [r.is_none(), l.is_none()],
     }
 }
 
@@ -145,12 +173,28 @@ mod tests {
         assert_eq!(a.assign(2, true, cop, [Some([0.0, -0.1]), None]), None);
         let both = [Some([0.0, -0.1]), Some([1.15, 0.1])];
         assert_eq!(a.assign(2, true, cop, both), Some(Leg::Left));
-        // Near enough, the only known foot does own it.
+        // Under its own sole, the only known foot does own it.
         let mut b = PlateAssigner::new(&PlateMapping::Auto, 0.6);
         assert_eq!(
             b.assign(0, true, [0.1, -0.1], [Some([0.0, -0.1]), None]),
             Some(Leg::Right)
         );
+    }
+
+    #[test]
+    fn a_lost_foot_s_loading_a_step_away_is_not_given_to_the_other_foot() {
+        // The Grand Challenge case: the left foot's pose lost, the left heel strikes 0.45 m
+        // ahead of the right ankle and 0.2 m across. Within cop_foot_max_m of the right
+        // foot, but not under its sole: undecided, until the left foot is seen.
+        let mut a = PlateAssigner::new(&PlateMapping::Auto, 0.6);
+        let cop = [0.45, 0.1];
+        let right_only = [Some([0.0, -0.1]), None];
+        assert_eq!(a.assign(0, true, cop, right_only), None);
+        assert_eq!(possible_owners(right_only), [false, true]);
+        let both = [Some([0.0, -0.1]), Some([0.5, 0.1])];
+        assert_eq!(a.assign(0, true, cop, both), Some(Leg::Left));
+        assert_eq!(possible_owners([None, None]), [true, true]);
+        assert_eq!(possible_owners(both), [true, true]);
     }
 
     #[test]

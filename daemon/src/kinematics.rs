@@ -55,6 +55,17 @@ impl KinematicsSample {
         self.implausible_mask & needed != 0
     }
 
+    /// The foot's ankle centre in the horizontal plane, from the leg's own shank and foot
+    /// poses (the foot's origin), or `None` when either is invalid. Where a plate's load
+    /// belongs needs only where the foot is: not the thigh, pelvis or hip centre that
+    /// [`Self::leg_poses`] needs for the moments.
+    pub fn foot_xy(&self, leg: genu_schemas::Leg) -> Option<[f64; 2]> {
+        let [_, shank, foot] = Segment::of_leg(leg);
+        let needed = shank.bit() | foot.bit();
+        let origin = &self.poses[foot.index()].origin_m;
+        (self.valid_mask & needed == needed).then(|| [origin.x, origin.y])
+    }
+
     /// The poses a leg needs, or `None` when any of them is invalid.
     pub fn leg_poses(&self, leg: genu_schemas::Leg) -> Option<LegPoses> {
         let [thigh, shank, foot] = Segment::of_leg(leg);

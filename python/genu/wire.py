@@ -81,6 +81,7 @@ QUALITY_BITS = {
     "stream_outlier": 1 << 20,
     "stream_restart": 1 << 21,
     "pose_implausible": 1 << 22,
+    "plate_unassigned": 1 << 23,
 }
 
 

@@ -63,6 +63,11 @@ pub const STREAM_RESTART: u32 = 1 << 21;
 /// `max_joint_gap_m` from its neighbour: the leg's poses were treated as invalid (with
 /// `segment_invalid`) and never entered the pose filters.
 pub const POSE_IMPLAUSIBLE: u32 = 1 << 22;
+/// A loaded plate could not be given to a foot (`auto` mapping): no foot's pose was known
+/// near its COP, or the one foot known was too far for the load to be its own while the
+/// other foot's pose was lost. Its load is in neither leg rather than in the wrong one; the
+/// legs that might own it do not count a heel strike meanwhile (docs/signals.md).
+pub const PLATE_UNASSIGNED: u32 = 1 << 23;
 
 /// Frame bits that say nothing about a step's own numbers and are not carried into
 /// `StepEvent::quality`: a step's peaks and impulse use neither the plate-presence of the
@@ -127,6 +132,7 @@ pub const QUALITY_NAMES: &[(u32, &str)] = &[
     (STREAM_OUTLIER, "stream_outlier"),
     (STREAM_RESTART, "stream_restart"),
     (POSE_IMPLAUSIBLE, "pose_implausible"),
+    (PLATE_UNASSIGNED, "plate_unassigned"),
 ];
 
 /// The names of the bits set in `quality`, joined with `|`; `clean` for 0.

@@ -80,7 +80,8 @@ pub const COUNTED_FAULTS: u32 = INPUT_FAULTS
     | flags::STALE_KINEMATICS
     | flags::SEGMENT_INVALID
     | flags::STREAM_RESTART
-    | flags::POSE_IMPLAUSIBLE;
+    | flags::POSE_IMPLAUSIBLE
+    | flags::PLATE_UNASSIGNED;
 
 /// Why a pipeline could not be built.
 #[derive(Debug, thiserror::Error)]
@@ -393,7 +394,7 @@ impl Pipeline {
             Some(_) => 0,
         };
         let leg_poses = Leg::BOTH.map(|leg| aligned.as_ref().and_then(|a| a.sample.leg_poses(leg)));
-        let feet_xy = leg_poses.map(|p| p.map(|p| [p.foot.origin_m.x, p.foot.origin_m.y]));
+        let feet_xy = Leg::BOTH.map(|leg| aligned.as_ref().and_then(|a| a.sample.foot_xy(leg)));
 
         let conditioned = self.condition_plates(input, &feet_xy);
         frame_quality |= conditioned.quality;
@@ -404,7 +405,8 @@ impl Pipeline {
         output.frame.t_kinematics_ns = aligned.as_ref().map_or(0, |a| a.sample.t_ns);
 
         let mut any_stale = false;
-        let mut all_quality = frame_quality;
+        // `plate_unassigned` is the frame's, and each leg's that might own the load.
+        let mut all_quality = frame_quality | loads.quality;
         for leg in Leg::BOTH {
             let i = leg.index();
             if !self.legs_enabled[i] {
@@ -422,9 +424,12 @@ impl Pipeline {
             if !loads.has_plate[i] {
                 quality |= flags::NO_PLATE;
             }
+            if loads.unowned[i] {
+                quality |= flags::PLATE_UNASSIGNED;
+            }
             any_stale |= quality & flags::EXCLUDE_FROM_PEAKS != 0;
             let mut out = self.leg_load(leg, leg_poses[i].as_ref(), &loads, &mut quality, clock);
-            let step = self.track_stance(leg, input.t_ns, &out, &mut quality, loads.unowned);
+            let step = self.track_stance(leg, input.t_ns, &out, &mut quality, loads.unowned[i]);
             output.steps[i] = output.steps[i].or(step);
             out.stance = u32::from(self.legs[i].detector.in_stance());
             out.quality = quality;
@@ -436,7 +441,7 @@ impl Pipeline {
         if silenced != 0 {
             self.counters.discontinuities += 1;
         }
-        output.frame.quality = frame_quality | silenced;
+        output.frame.quality = frame_quality | silenced | loads.quality;
         if any_stale {
             self.counters.stale += 1;
         }

@@ -9,6 +9,7 @@ use nalgebra::Vector3;
 
 use genu_schemas::{ForcePlateFrame, MAX_PLATES, PlateReading, flags};
 
+use crate::assign::possible_owners;
 use crate::filter::{BiquadCoefficients, FilterBank};
 use crate::mechanics::Wrench;
 use crate::validate;
@@ -53,8 +54,11 @@ pub(super) struct LegLoads {
     pub(super) wrench: [Wrench; 2],
     /// True where at least one loaded plate was given to the leg.
     pub(super) has_plate: [bool; 2],
-    /// A loaded plate could not be given to any foot (`auto` with no kinematics yet).
-    pub(super) unowned: bool,
+    /// Per leg, `[right, left]`: a loaded plate `auto` could not give to a foot might be
+    /// this leg's (its foot's pose is unknown, or neither known foot is near it).
+    pub(super) unowned: [bool; 2],
+    /// `plate_unassigned` when a loaded plate went to no leg under `auto`.
+    pub(super) quality: u32,
 }
 
 impl PlateConditioner {
@@ -168,7 +172,8 @@ impl Pipeline {
         }
     }
 
-    /// Gives each loaded plate to a leg and sums each leg's wrench.
+    /// Gives each loaded plate to a leg and sums each leg's wrench. `feet_xy` are the feet's
+    /// ankle centres, from each foot's own pose.
     pub(super) fn assign_loads(
         &mut self,
         conditioned: &ConditionedPlates,
@@ -187,14 +192,22 @@ impl Pipeline {
                     loads.wrench[leg.index()].add_plate(c.force_n, c.cop_m, c.free_moment_nm);
                     loads.has_plate[leg.index()] = true;
                 }
-                None if c.loaded && self.assigner.is_auto() => loads.unowned = true,
+                None if c.loaded && self.assigner.is_auto() => {
+                    loads.quality |= flags::PLATE_UNASSIGNED;
+                    for (unowned, possible) in
+                        loads.unowned.iter_mut().zip(possible_owners(feet_xy))
+                    {
+                        *unowned |= possible;
+                    }
+                }
                 _ => {}
             }
         }
-        if loads.unowned {
-            // Some foot is loaded but we cannot tell which: neither leg may be taken to be in
-            // swing, or the next loading would count as a heel strike it was not.
-            for leg in self.legs.iter_mut() {
+        // A foot that may be loaded, but we cannot tell: that leg may not be taken to be in
+        // swing, or its next loading would count as a heel strike it was not. A leg whose
+        // known foot is not near the load goes on as usual.
+        for (leg, unowned) in self.legs.iter_mut().zip(loads.unowned) {
+            if unowned {
                 leg.detector.forget();
                 leg.steps.abandon();
             }

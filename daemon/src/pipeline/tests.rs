@@ -52,6 +52,31 @@ fn fixed_config() -> Config {
 }
 
 #[test]
+fn the_external_estimate_never_publishes_a_pulling_compartment() {
+    // COP 6 cm medial of each knee: KAM = 400 N × 0.06 m = 24 N·m, so the unclamped split
+    // would be F_M = 200 + 24/0.04 = 800 N and F_L = −400 N (the −409 N seen at a real heel
+    // strike). Published lifted off: all 400 N medial, 0 lateral; the primary stays ≥ 0.
+    let mut p = Pipeline::new(&fixed_config()).unwrap();
+    let mut last = None;
+    for i in 0..400u64 {
+        let t = i * 1_000_000;
+        if i % 10 == 0 {
+            p.push_kinematics(&standing_kinematics(i / 10, t));
+        }
+        let mut f = plates(i, t, 400.0, 400.0);
+        f.plates[0].cop_m = [0.0, -0.04, 0.0];
+        f.plates[1].cop_m = [0.0, 0.04, 0.0];
+        last = Some(p.process_plates(&f));
+    }
+    for leg in last.unwrap().frame.legs {
+        assert!((leg.kam_nm - 24.0).abs() < 1e-6, "{leg:?}");
+        assert_eq!(leg.alternatives.external_lateral_n, 0.0, "{leg:?}");
+        assert!((leg.alternatives.external_medial_n - 400.0).abs() < 1e-6);
+        assert!(leg.medial_n >= -1e-6 && leg.lateral_n >= -1e-6);
+    }
+}
+
+#[test]
 fn standing_subject_gives_symmetric_medial_loads() {
     let mut p = Pipeline::new(&fixed_config()).unwrap();
     let mut last = None;
@@ -517,4 +542,64 @@ fn identical_input_gives_identical_output() {
     let a = run();
     let b = run();
     assert_eq!(format!("{a:?}"), format!("{b:?}"));
+}
+
+/// `standing_kinematics` with the left leg a step (0.45 m) ahead and the segments in `lost`
+/// marked invalid.
+fn step_apart_kinematics(seq: u64, t_ns: u64, lost: &[Segment]) -> KinematicsFrame {
+    let mut f = standing_kinematics(seq, t_ns);
+    for s in [Segment::ThighLeft, Segment::ShankLeft, Segment::FootLeft] {
+        f.segments[s.index()].origin_m[0] += 0.45;
+    }
+    for s in lost {
+        f.valid_mask &= !s.bit();
+    }
+    f
+}
+
+/// Runs `auto` plate mapping over a second of a double support (left plate under the left
+/// foot, a step ahead of the right), and returns the last frame and the fault counts.
+fn double_support_auto(lost: &[Segment]) -> (KneeLoadFrame, FaultCounts) {
+    let cfg = Config::from_toml("[plates]\nmapping = \"auto\"\n", "<t>").unwrap();
+    let mut p = Pipeline::new(&cfg).unwrap();
+    let mut last = None;
+    for i in 0..1000u64 {
+        let t = i * 1_000_000;
+        if i % 10 == 0 {
+            p.push_kinematics(&step_apart_kinematics(i / 10, t, lost));
+        }
+        let mut f = plates(i, t, 300.0, 500.0);
+        f.plates[1].cop_m = [0.45, 0.08, 0.0];
+        last = Some(p.process_plates(&f).frame);
+    }
+    (last.unwrap(), *p.fault_counts())
+}
+
+#[test]
+fn a_lost_thigh_does_not_give_its_foot_s_plate_to_the_other_foot() {
+    // The left thigh's pose lost (a Grand Challenge trial lost it in 311 of 381 frames): the
+    // left foot is still seen, so the left plate is the left's. It went to the right foot,
+    // 0.5 m away, when the foot's position needed the whole leg.
+    let (out, _) = double_support_auto(&[Segment::ThighLeft]);
+    let (right, left) = (out.legs[0], out.legs[1]);
+    assert!((right.vertical_grf_n - 300.0).abs() < 1e-6, "{right:?}");
+    assert!((left.vertical_grf_n - 500.0).abs() < 1e-6, "{left:?}");
+    assert_eq!(out.quality & flags::PLATE_UNASSIGNED, 0);
+    // The left leg has no moments without its thigh, and says so.
+    assert_ne!(left.quality & flags::SEGMENT_INVALID, 0);
+}
+
+#[test]
+fn a_lost_foot_s_plate_is_flagged_unassigned_not_given_to_the_other_foot() {
+    let (out, faults) = double_support_auto(&[Segment::ShankLeft]);
+    let (right, left) = (out.legs[0], out.legs[1]);
+    assert!((right.vertical_grf_n - 300.0).abs() < 1e-6, "{right:?}");
+    assert_eq!(left.vertical_grf_n, 0.0, "{left:?}");
+    assert_ne!(out.quality & flags::PLATE_UNASSIGNED, 0);
+    assert_ne!(left.quality & flags::PLATE_UNASSIGNED, 0);
+    // The right foot is seen and the load is not under it: its stances go on.
+    assert_eq!(right.quality & flags::PLATE_UNASSIGNED, 0);
+    assert_eq!(right.stance, 1);
+    let bit = flags::PLATE_UNASSIGNED.trailing_zeros() as usize;
+    assert!(faults.plate[bit] > 900, "{}", faults.plate[bit]);
 }
