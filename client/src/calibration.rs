@@ -204,7 +204,9 @@ enum Model {
     /// CAST: landmarks carried by rigid clusters.
     Cast {
         set: Box<MarkerSet>,
-        legs: Box<[LegCalibration; 2]>,
+        /// `None` for a leg left uncalibrated (not analysed, and its joints could not be
+        /// found): its segments are never valid.
+        legs: Box<[Option<LegCalibration>; 2]>,
     },
     /// Plug-in Gait / CGM1: joint centres rebuilt in every frame ([`plug_in_gait`]).
     PlugInGait(Box<PigCalibration>),
@@ -489,14 +491,15 @@ impl Calibration {
         Ok(Calibration {
             model: Model::Cast {
                 set: Box::new(set),
-                legs: Box::new([right, left]),
+                legs: Box::new([Some(right), Some(left)]),
             },
         })
     }
 
     /// A CAST calibration from landmarks found without a static trial ([`LegLandmarks`],
-    /// `[right, left]`); `set` names the cluster and pelvis markers that track them.
-    pub fn from_landmarks(set: MarkerSet, legs: [LegLandmarks; 2]) -> Calibration {
+    /// `[right, left]`); `set` names the cluster and pelvis markers that track them. A leg
+    /// given `None` is left uncalibrated: its thigh, shank and foot are never valid.
+    pub fn from_landmarks(set: MarkerSet, legs: [Option<LegLandmarks>; 2]) -> Calibration {
         let cast = |l: LegLandmarks, m: &LegMarkers| LegCalibration {
             thigh: ClusterModel {
                 markers: m.thigh_cluster.clone(),
@@ -524,7 +527,10 @@ impl Calibration {
             foot_offset: l.foot_offset,
         };
         let [right, left] = legs;
-        let legs = [cast(right, &set.legs[0]), cast(left, &set.legs[1])];
+        let legs = [
+            right.map(|l| cast(l, &set.legs[0])),
+            left.map(|l| cast(l, &set.legs[1])),
+        ];
         Calibration {
             model: Model::Cast {
                 set: Box::new(set),
@@ -584,7 +590,9 @@ impl Calibration {
             );
         }
         for leg in Leg::BOTH {
-            let c = &legs[leg.index()];
+            let Some(c) = &legs[leg.index()] else {
+                continue;
+            };
             let s = leg.side_sign();
             let [thigh_seg, shank_seg, foot_seg] = Segment::of_leg(leg);
             let hip = pelvis_pose.as_ref().map(|(_, h)| h[leg.index()]);

@@ -438,6 +438,23 @@ pub fn cluster_pose(
     rigid_fit(shape, &current).map(|(rotation, origin_m)| RigidPose { rotation, origin_m })
 }
 
+/// A cluster's pose in one frame, as [`cluster_pose`], and the RMS distance of its markers
+/// from the fitted shape, m: how far the cluster is from rigid in that frame.
+fn cluster_fit(
+    shape: &[Vector3<f64>],
+    frame: &[[f64; 3]],
+    markers: &[usize],
+) -> Option<(RigidPose, f64)> {
+    let pts = complete(frame, markers)?;
+    let pose = cluster_pose(shape, frame, markers)?;
+    let sum: f64 = shape
+        .iter()
+        .zip(&pts)
+        .map(|(local, lab)| (pose.to_lab(local) - lab).norm_squared())
+        .sum();
+    Some((pose, (sum / pts.len() as f64).sqrt()))
+}
+
 // ─── Calibration from motion ────────────────────────────────────────────────────────────
 
 /// The manifest's `[trial] calibration`: where the landmarks come from.
@@ -484,6 +501,21 @@ pub const HIP_MIN_OFF_AXIS_RMS_DEG: f64 = 10.0;
 /// is nearly medio-lateral, where the ankle centre moves the knee centre by about half as
 /// much (see [`knee_centre_along_axis_m`]) and changes the knee moments not at all.
 pub const ANKLE_MIN_OFF_AXIS_RMS_DEG: f64 = 3.0;
+
+/// The largest SARA residual a knee axis is accepted with, m. The bundled walking trials
+/// fit with 8.2–11.2 mm (Vicon 8.3 and 8.2, subject01 9.0 and 11.2) and the Grand
+/// Challenge's PS with 5.9–6.5 mm on the knees whose clusters stay rigid: what skin motion of
+/// thigh and shank clusters gives (Leardini et al. 2005, Gait Posture 21:212–225: soft-tissue
+/// artefact up to 10–30 mm on the thigh, less on the shank). PS ss3's left knee fitted with
+/// 30.7 mm while its shank cluster deformed by up to 23 mm RMS in swing, and gave a medial
+/// peak of 4.4 BW.
+pub const KNEE_MAX_RESIDUAL_M: f64 = 0.015;
+
+/// A thigh or shank cluster deforms in a frame when its markers lie further than this from
+/// its rigidly fitted shape, RMS, m. On the bundled trials neither ever exceeds 3.0 mm
+/// (Vicon ≤ 3.0, subject01 ≤ 2.6); PS's reach 15–23 mm in swing, where a marker slides or is
+/// mislabelled. A knee fit whose residual is too large says how many frames passed it.
+pub const CLUSTER_MAX_DEFORMATION_M: f64 = 0.005;
 
 /// Half the spacing of the virtual epicondyles and malleoli placed along a functional axis,
 /// m: [`Calibration`] builds the frames from landmark pairs, of which only the midpoint and
@@ -548,6 +580,33 @@ pub enum FunctionalError {
         markers: String,
         /// What the motion lacked.
         reason: MotionError,
+    },
+    /// The knee axis fits the clusters' motion too badly to be a hinge's: a cluster deforms.
+    #[error(
+        "functional calibration: {side} knee by SARA ({markers}): the axis fits the thigh and \
+         shank clusters' motion over {frames} frames with a {residual_mm:.1} mm RMS residual, \
+         more than the {bound_mm:.0} mm skin motion explains; the thigh cluster deformed by \
+         more than {deform_mm:.0} mm RMS in {} frames (up to {:.1} mm), the shank cluster in \
+         {} (up to {:.1} mm); check those clusters for a loose, sliding or mislabelled marker, \
+         or give a static trial with `{side}.knee_lateral` and `{side}.knee_medial` and \
+         calibration = \"auto\"",
+        .deformed[0], .worst_mm[0], .deformed[1], .worst_mm[1],
+        bound_mm = KNEE_MAX_RESIDUAL_M * 1e3,
+        deform_mm = CLUSTER_MAX_DEFORMATION_M * 1e3
+    )]
+    KneeResidual {
+        /// `right` or `left`.
+        side: &'static str,
+        /// The two clusters' markers.
+        markers: String,
+        /// The SARA residual, mm.
+        residual_mm: f64,
+        /// Frames fitted.
+        frames: usize,
+        /// Frames where the thigh and the shank cluster deformed past the bound.
+        deformed: [usize; 2],
+        /// The worst deformation of each, RMS, mm.
+        worst_mm: [f64; 2],
     },
     /// The joint centres found leave a segment without axes (e.g. the ankle centre on the
     /// knee axis).
@@ -693,11 +752,14 @@ fn mean_rotation(rotations: impl IntoIterator<Item = Matrix3<f64>>) -> Option<Ma
     r.iter().all(|v| v.is_finite()).then_some(r)
 }
 
-/// A cluster's shape and its poses in every motion frame.
+/// A cluster's shape and its poses in every motion frame where it is rigid.
 struct Cluster {
     shape: Vec<Vector3<f64>>,
     markers: Vec<usize>,
     motion: Vec<Option<RigidPose>>,
+    /// Per motion frame, the RMS distance of its markers from the fitted shape, m (NaN
+    /// without a pose): how far from rigid the cluster is there.
+    fit_rms_m: Vec<f64>,
 }
 
 impl Cluster {
@@ -708,24 +770,32 @@ impl Cluster {
         segment: String,
         key: String,
     ) -> Result<Cluster, FunctionalError> {
+        let complete_frames = || {
+            motion_frames
+                .iter()
+                .filter(|f| complete(f, markers).is_some())
+                .count()
+        };
+        let error = |frames| FunctionalError::Cluster {
+            segment: segment.clone(),
+            markers: names_of(names, markers),
+            key: key.clone(),
+            frames,
+        };
         let shape =
-            cluster_shape(motion_frames, markers).ok_or_else(|| FunctionalError::Cluster {
-                segment,
-                markers: names_of(names, markers),
-                key,
-                frames: motion_frames
-                    .iter()
-                    .filter(|f| complete(f, markers).is_some())
-                    .count(),
-            })?;
-        let motion = motion_frames
+            cluster_shape(motion_frames, markers).ok_or_else(|| error(complete_frames()))?;
+        let (motion, fit_rms_m) = motion_frames
             .iter()
-            .map(|f| cluster_pose(&shape, f, markers))
-            .collect();
+            .map(|f| match cluster_fit(&shape, f, markers) {
+                Some((pose, rms)) => (Some(pose), rms),
+                None => (None, f64::NAN),
+            })
+            .unzip();
         Ok(Cluster {
             shape,
             markers: markers.to_vec(),
             motion,
+            fit_rms_m,
         })
     }
 
@@ -758,13 +828,16 @@ enum Hip {
 /// trial has every landmark, else takes each joint's landmarks from the static trial where it
 /// has them and from the motion where not. `static_frames` is the manifest's static trial, or
 /// `None` when the walking trial is its own (the default); its mean posture is where the
-/// ankle angle is 0. Both frame lists are indexed by `names` (NaN = missing).
+/// ankle angle is 0. Both frame lists are indexed by `names` (NaN = missing). `analysed` are
+/// the legs the analysis computes (the config's `subject.legs`): a leg outside it whose joints
+/// cannot be found is left uncalibrated with a note instead of failing the trial.
 pub fn calibrate(
     set: MarkerSet,
     mode: CalibrationMode,
     motion_frames: &[Vec<[f64; 3]>],
     static_frames: Option<&[Vec<[f64; 3]>]>,
     names: &[String],
+    analysed: &[Leg],
 ) -> Result<FunctionalCalibration, FunctionalError> {
     let tag = mode.name();
     let (static_frames, source) = match static_frames {
@@ -814,9 +887,11 @@ pub fn calibrate(
             markers: ctx.pelvis_markers(),
         });
     }
-    let right = calibrate_leg(&ctx, Leg::Right)?;
-    let left = calibrate_leg(&ctx, Leg::Left)?;
-    let any_score_hip = right.score_hip || left.score_hip;
+    let [right, left] = Leg::BOTH.map(|leg| leg_or_skipped(&ctx, leg, analysed));
+    let (right, left) = (right?, left?);
+    let any_score_hip = [&right, &left]
+        .iter()
+        .any(|r| matches!(r, LegOutcome::Calibrated(r) if r.score_hip));
     let pelvis_note = if any_score_hip {
         "hip centres by SCoRE where the hip moved enough (see the thighs)"
     } else if set.hip_centres_m.is_some() {
@@ -825,17 +900,60 @@ pub fn calibrate(
         "hip centres by Harrington 2007"
     };
     let mut notes = vec![format!("calibration ({tag}): pelvis: {pelvis_note}")];
-    notes.extend(right.notes);
-    notes.extend(left.notes);
+    let mut landmarks = [None, None];
+    let mut hips_pelvis_m = [Vector3::zeros(); 2];
+    for (leg, result) in Leg::BOTH.into_iter().zip([right, left]) {
+        match result {
+            LegOutcome::Calibrated(r) => {
+                notes.extend(r.notes);
+                hips_pelvis_m[leg.index()] = r.hip_pelvis_m;
+                landmarks[leg.index()] = Some(r.landmarks);
+            }
+            LegOutcome::Skipped(note) => {
+                notes.push(note);
+                // Its hip centre still places the pelvis origin, from the hip model.
+                if let Some(h) = ctx.model_hip_pelvis_m(leg) {
+                    hips_pelvis_m[leg.index()] = h;
+                }
+            }
+        }
+    }
     let mut set = set;
     if any_score_hip {
         // Both or neither, as the marker set gives them: the other leg keeps its model's.
-        set.hip_centres_m = Some([right.hip_pelvis_m.into(), left.hip_pelvis_m.into()]);
+        set.hip_centres_m = Some(hips_pelvis_m.map(Into::into));
     }
     Ok(FunctionalCalibration {
-        calibration: Calibration::from_landmarks(set, [right.landmarks, left.landmarks]),
+        calibration: Calibration::from_landmarks(set, landmarks),
         notes,
     })
+}
+
+/// A leg calibrated, or left uncalibrated with the note that says why.
+enum LegOutcome {
+    Calibrated(Box<LegResult>),
+    Skipped(String),
+}
+
+/// One leg calibrated, or, for a leg not in `analysed` whose joints cannot be found, the note
+/// that says it is left uncalibrated: a leg nobody analyses must not stop the trial. A
+/// failure on an analysed leg is the error.
+fn leg_or_skipped(
+    ctx: &Context<'_>,
+    leg: Leg,
+    analysed: &[Leg],
+) -> Result<LegOutcome, FunctionalError> {
+    match calibrate_leg(ctx, leg) {
+        Ok(result) => Ok(LegOutcome::Calibrated(Box::new(result))),
+        Err(e) if !analysed.contains(&leg) => Ok(LegOutcome::Skipped(format!(
+            "calibration ({}): {} leg: not calibrated, its thigh, shank and foot are invalid in \
+             every frame; it is not analysed (the config's `subject.legs`), so the trial goes \
+             on without it ({e})",
+            ctx.tag,
+            leg.name()
+        ))),
+        Err(e) => Err(e),
+    }
 }
 
 /// What the frames show, shared by both legs.
@@ -855,6 +973,15 @@ struct Context<'a> {
 }
 
 impl Context<'_> {
+    /// The marker set's hip centre of `leg` in the marker pelvis frame, averaged over the
+    /// motion frames.
+    fn model_hip_pelvis_m(&self, leg: Leg) -> Option<Vector3<f64>> {
+        mean(self.pelvis_motion.iter().filter_map(|p| {
+            let (pose, hips) = (*p)?;
+            Some(pose.to_local(&hips[leg.index()]))
+        }))
+    }
+
     fn pelvis_markers(&self) -> String {
         let mut all = self.set.right_asis.clone();
         all.extend(&self.set.left_asis);
@@ -870,6 +997,56 @@ struct LegResult {
     notes: [String; 3],
     hip_pelvis_m: Vector3<f64>,
     score_hip: bool,
+}
+
+/// The knee's SARA axis between the thigh and shank clusters. A residual above
+/// [`KNEE_MAX_RESIDUAL_M`] is not skin motion, and is an error that says in how many frames
+/// either cluster deformed past [`CLUSTER_MAX_DEFORMATION_M`], and by how much at worst.
+///
+/// Why not leave those frames out and fit again: on PS ss3's left knee that brought the
+/// residual from 30.7 to 6.9 mm on 89 of 144 frames, yet the medial peak rose from 4.4 to
+/// 4.6 BW and KAM from 87 to 92 N·m (in vivo: 1.7 BW). The same deforming cluster carries
+/// the knee in every stance frame, so a good-looking refit would hide an untrustworthy
+/// result; the lab is better served by being told which cluster to fix. `markers` names
+/// both clusters.
+fn knee_axis(
+    thigh: &Cluster,
+    shank: &Cluster,
+    side: &'static str,
+    markers: impl Fn() -> String,
+) -> Result<HingeAxis, FunctionalError> {
+    let pairs = paired(&thigh.motion, &shank.motion);
+    let axis =
+        sara(&pairs, KNEE_MIN_ROTATION_RMS_DEG).map_err(|reason| FunctionalError::Motion {
+            side,
+            joint: Joint::Knee,
+            markers: markers(),
+            reason,
+        })?;
+    if axis.residual_rms_m <= KNEE_MAX_RESIDUAL_M {
+        return Ok(axis);
+    }
+    let deformed = |c: &Cluster| {
+        c.fit_rms_m
+            .iter()
+            .filter(|r| **r > CLUSTER_MAX_DEFORMATION_M)
+            .count()
+    };
+    let worst = |c: &Cluster| {
+        c.fit_rms_m
+            .iter()
+            .copied()
+            .filter(|r| r.is_finite())
+            .fold(0.0, f64::max)
+    };
+    Err(FunctionalError::KneeResidual {
+        side,
+        markers: markers(),
+        residual_mm: axis.residual_rms_m * 1e3,
+        frames: pairs.len(),
+        deformed: [deformed(thigh), deformed(shank)],
+        worst_mm: [worst(thigh) * 1e3, worst(shank) * 1e3],
+    })
 }
 
 /// One leg's hip, knee and ankle, each from the static trial or the motion as the mode says.
@@ -925,10 +1102,7 @@ fn calibrate_leg(ctx: &Context<'_>, leg: Leg) -> Result<LegResult, FunctionalErr
                 (0..ctx.motion_frames.len())
                     .filter_map(|f| Some(thigh.motion[f]?.to_local(&model_hip_lab(f)?))),
             );
-            let pelvis_local = mean((0..ctx.motion_frames.len()).filter_map(|f| {
-                let (pose, hips) = ctx.pelvis_motion[f]?;
-                Some(pose.to_local(&hips[leg.index()]))
-            }));
+            let pelvis_local = ctx.model_hip_pelvis_m(leg);
             let (Some(t), Some(p)) = (thigh_local, pelvis_local) else {
                 return Err(FunctionalError::NoPelvis {
                     markers: ctx.pelvis_markers(),
@@ -1022,15 +1196,7 @@ fn calibrate_leg(ctx: &Context<'_>, leg: Leg) -> Result<LegResult, FunctionalErr
             ),
         ),
         None => {
-            let pairs = paired(&thigh.motion, &shank.motion);
-            let axis = sara(&pairs, KNEE_MIN_ROTATION_RMS_DEG).map_err(|reason| {
-                FunctionalError::Motion {
-                    side,
-                    joint: Joint::Knee,
-                    markers: two(&thigh, &shank),
-                    reason,
-                }
-            })?;
+            let axis = knee_axis(&thigh, &shank, side, || two(&thigh, &shank))?;
             // Signed to the subject's right: the pelvis's z (left to right ASIS).
             let axis = axis.signed_toward((0..ctx.motion_frames.len()).filter_map(|f| {
                 Some((
@@ -1520,6 +1686,16 @@ mod tests {
     /// ±20° flexion and ±3.4° off it, knee 0–60°, ankle ±14° and ±7° off it), and the
     /// anatomical markers present or NaN.
     fn walker_frame(i: usize, motion: f64, landmarks: bool) -> (Vec<[f64; 3]>, [LegTruth; 2]) {
+        walker_frame_with(i, motion, landmarks, 1.0)
+    }
+
+    /// [`walker_frame`] with the right ankle's motion scaled by `right_ankle` on top.
+    fn walker_frame_with(
+        i: usize,
+        motion: f64,
+        landmarks: bool,
+        right_ankle: f64,
+    ) -> (Vec<[f64; 3]>, [LegTruth; 2]) {
         let t = i as f64 / 100.0;
         let w = std::f64::consts::TAU * t;
         let b = isb_to_lab();
@@ -1546,10 +1722,11 @@ mod tests {
             let flexion = motion * 0.5 * 60f64.to_radians() * (1.0 - (ph + 0.6).cos());
             let shank_r = thigh_r * rz(-flexion);
             let ankle = knee + shank_r * Vector3::new(0.0, -0.40, 0.0);
+            let ankle_motion = motion * if k == 0 { right_ankle } else { 1.0 };
             let foot_r = shank_r
-                * rz(motion * 0.25 * ph.sin())
-                * rx(s * motion * 0.12 * (2.0 * ph + 1.0).sin())
-                * ry(s * motion * 0.08 * ph.cos());
+                * rz(ankle_motion * 0.25 * ph.sin())
+                * rx(s * ankle_motion * 0.12 * (2.0 * ph + 1.0).sin())
+                * ry(s * ankle_motion * 0.08 * ph.cos());
             for (j, p) in [
                 [0.03, -0.15, 0.08],
                 [0.06, -0.25, 0.07],
@@ -1613,6 +1790,7 @@ mod tests {
             &walk,
             None,
             &names,
+            &Leg::BOTH,
         )
         .unwrap();
         assert_eq!(cal.notes.len(), 7, "{:#?}", cal.notes);
@@ -1666,7 +1844,15 @@ mod tests {
         let names = walker_names();
         // Every landmark present: auto is static.
         let full = walker_trial(1.0, true);
-        let cal = calibrate(walker_set(), CalibrationMode::Auto, &full, None, &names).unwrap();
+        let cal = calibrate(
+            walker_set(),
+            CalibrationMode::Auto,
+            &full,
+            None,
+            &names,
+            &Leg::BOTH,
+        )
+        .unwrap();
         let static_cal = Calibration::from_static(walker_set(), &full, &names).unwrap();
         assert_eq!(cal.calibration, static_cal);
         assert!(
@@ -1681,7 +1867,15 @@ mod tests {
                 f[i] = [f64::NAN; 3];
             }
         }
-        let cal = calibrate(walker_set(), CalibrationMode::Auto, &partial, None, &names).unwrap();
+        let cal = calibrate(
+            walker_set(),
+            CalibrationMode::Auto,
+            &partial,
+            None,
+            &names,
+            &Leg::BOTH,
+        )
+        .unwrap();
         assert!(cal.notes[1].contains("SARA"), "{}", cal.notes[1]);
         assert!(
             cal.notes[2].contains("from the malleoli"),
@@ -1707,6 +1901,7 @@ mod tests {
             &still,
             None,
             &names,
+            &Leg::BOTH,
         )
         .unwrap_err();
         let text = err.to_string();
@@ -1740,14 +1935,119 @@ mod tests {
                 f
             })
             .collect::<Vec<_>>();
-        let err = calibrate(walker_set(), CalibrationMode::Auto, &still, None, &names)
-            .unwrap_err()
-            .to_string();
+        let err = calibrate(
+            walker_set(),
+            CalibrationMode::Auto,
+            &still,
+            None,
+            &names,
+            &Leg::BOTH,
+        )
+        .unwrap_err()
+        .to_string();
         assert!(err.contains("right knee by SARA"), "{err}");
         assert!(
             err.contains("about its main axis, at least 10.0° is needed"),
             "{err}"
         );
+    }
+
+    #[test]
+    fn a_knee_axis_behind_a_deforming_cluster_is_refused_naming_it() {
+        // The right shank cluster's upper marker slides 100 mm in every swing (as PS ss3's
+        // shank cluster deformed in swing): SARA's residual is far past skin motion, and
+        // the error names the knee, the residual, the bound and what to check.
+        let names = walker_names();
+        let mut walk = walker_trial(1.0, false);
+        for (i, f) in walk.iter_mut().enumerate() {
+            if i % 100 >= 55 {
+                f[9][2] += 0.1;
+            }
+        }
+        let err = calibrate(
+            walker_set(),
+            CalibrationMode::Functional,
+            &walk,
+            None,
+            &names,
+            &Leg::BOTH,
+        )
+        .unwrap_err();
+        let FunctionalError::KneeResidual {
+            side,
+            residual_mm,
+            deformed,
+            ..
+        } = &err
+        else {
+            panic!("{err}");
+        };
+        assert_eq!(*side, "right");
+        assert!(*residual_mm > KNEE_MAX_RESIDUAL_M * 1e3, "{err}");
+        assert_eq!(deformed[0], 0, "{err}");
+        assert!(deformed[1] > 100, "{err}");
+        let text = err.to_string();
+        for part in [
+            "right knee by SARA",
+            "more than the 15 mm",
+            "the shank cluster in",
+            "`right.knee_lateral`",
+        ] {
+            assert!(text.contains(part), "{part:?} not in {text}");
+        }
+        // Without the slide the same walk calibrates, well inside the bound.
+        let clean = calibrate(
+            walker_set(),
+            CalibrationMode::Functional,
+            &walker_trial(1.0, false),
+            None,
+            &names,
+            &Leg::BOTH,
+        );
+        assert!(clean.is_ok());
+    }
+
+    #[test]
+    fn a_leg_not_analysed_that_cannot_be_calibrated_does_not_stop_the_trial() {
+        use genu_schemas::Segment;
+        // The right ankle barely moves (SCoRE refuses it, as a real right ankle at 2.7° was):
+        // a left-leg analysis goes on with the right leg left invalid, said in a note; an
+        // analysis of both legs, or of the right, still fails naming the right ankle.
+        let names = walker_names();
+        let walk: Vec<Vec<[f64; 3]>> = (0..300)
+            .map(|i| walker_frame_with(i, 1.0, false, 0.05).0)
+            .collect();
+        let run = |legs: &[Leg]| {
+            calibrate(
+                walker_set(),
+                CalibrationMode::Auto,
+                &walk,
+                None,
+                &names,
+                legs,
+            )
+        };
+        for legs in [&Leg::BOTH[..], &[Leg::Right]] {
+            let err = run(legs).unwrap_err().to_string();
+            assert!(err.contains("right ankle by SCoRE"), "{err}");
+        }
+        let cal = run(&[Leg::Left]).unwrap();
+        let said = cal.notes.join("\n");
+        assert!(said.contains("right leg: not calibrated"), "{said}");
+        assert!(said.contains("right ankle by SCoRE"), "{said}");
+        assert!(said.contains("left shank: knee axis by SARA"), "{said}");
+        let pose = cal.calibration.poses(&walk[80], 0, 0);
+        for seg in [Segment::ThighRight, Segment::ShankRight, Segment::FootRight] {
+            assert_eq!(pose.valid_mask & seg.bit(), 0, "{seg:?}");
+        }
+        for seg in [
+            Segment::Pelvis,
+            Segment::ThighLeft,
+            Segment::ShankLeft,
+            Segment::FootLeft,
+        ] {
+            assert_ne!(pose.valid_mask & seg.bit(), 0, "{seg:?}");
+        }
     }
 
     proptest! {

@@ -13,7 +13,7 @@ use serde::Deserialize;
 use genu_daemon::config::{Config, PlateMapping, toml_error_line};
 use genu_daemon::subject::SubjectSettings;
 use genu_schemas::{
-    ForcePlateFrame, KinematicsFrame, LayoutError, MAX_PLATES, MarkerFrame, MarkerLayout,
+    ForcePlateFrame, KinematicsFrame, LayoutError, Leg, MAX_PLATES, MarkerFrame, MarkerLayout,
     PlateReading,
 };
 
@@ -785,8 +785,9 @@ pub fn calibrate_with(
 /// Calibrates `raw` for `mode` (`functional` or `auto`, [`functional::calibrate`]): the
 /// motion of `walking` (whose file `walking_file` names), and the landmarks and reference
 /// posture of `static_markers` (`static_file`), which may be the same trial (the same file
-/// name). Returns the
-/// calibration and one note per segment saying where its joints came from.
+/// name). `analysed` are the legs the analysis computes (the config's `subject.legs`): a leg
+/// outside it that cannot be calibrated is left invalid, with a note, rather than failing the
+/// trial. Returns the calibration and one note per segment saying where its joints came from.
 pub fn calibrate_functional(
     raw: &RawMarkerSet,
     mode: CalibrationMode,
@@ -794,6 +795,7 @@ pub fn calibrate_functional(
     walking_file: &str,
     static_markers: &MarkerData,
     static_file: &str,
+    analysed: &[Leg],
 ) -> Result<(Calibration, Vec<String>), RecordingError> {
     // As in `calibrate_with`: the static-only markers are appended to the walking labels,
     // so one index serves both trials (the walking frames simply lack the appended ones).
@@ -831,7 +833,7 @@ pub fn calibrate_functional(
     // The walking trial as its own static trial (the manifest's default) is said so in the
     // notes.
     let static_frames = (static_file != walking_file).then_some(frames.as_slice());
-    let result = functional::calibrate(set, mode, &walking.frames, static_frames, &all);
+    let result = functional::calibrate(set, mode, &walking.frames, static_frames, &all, analysed);
     match result {
         Ok(c) => Ok((c.calibration, c.notes)),
         Err(FunctionalError::Static(error)) => Err(RecordingError::Calibration {
@@ -991,7 +993,7 @@ fn remap(frames: &[Vec<[f64; 3]>], from: &[String], to: &[String]) -> Vec<Vec<[f
 }
 
 impl Recording {
-    /// Loads everything a manifest names and calibrates the subject.
+    /// Loads everything a manifest names and calibrates the subject, both legs.
     pub fn load(manifest_path: &Path) -> Result<Recording, RecordingError> {
         Recording::load_from(manifest_path, None)
     }
@@ -1002,6 +1004,17 @@ impl Recording {
     pub fn load_from(
         manifest_path: &Path,
         data_dir: Option<&Path>,
+    ) -> Result<Recording, RecordingError> {
+        Recording::load_for(manifest_path, data_dir, &Leg::BOTH)
+    }
+
+    /// [`Recording::load_from`] for an analysis of `legs` only (the config's `subject.legs`):
+    /// a functional or auto calibration then leaves a leg outside them invalid, with a note,
+    /// when its joints cannot be found, instead of failing the trial.
+    pub fn load_for(
+        manifest_path: &Path,
+        data_dir: Option<&Path>,
+        legs: &[Leg],
     ) -> Result<Recording, RecordingError> {
         let manifest = Manifest::from_file(manifest_path)?;
         let manifest_dir = manifest_path.parent().unwrap_or_else(|| Path::new("."));
@@ -1058,6 +1071,7 @@ impl Recording {
                     &markers_path.display().to_string(),
                     &static_markers,
                     &static_path.display().to_string(),
+                    legs,
                 )?;
                 notes.extend(said);
                 calibration

@@ -76,6 +76,7 @@ fn both(manifest: &str, variant: Variant) -> (Recording, Recording, Vec<String>)
         &base.join(&rec.manifest.trial.markers).display().to_string(),
         &static_markers,
         &static_path.display().to_string(),
+        &Leg::BOTH,
     )
     .unwrap();
     let mut other = rec.clone();

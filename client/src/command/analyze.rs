@@ -16,7 +16,9 @@ pub fn run(args: AnalyzeArgs) -> anyhow::Result<()> {
     let loaded = super::LoadedConfig::from_arg(args.config.as_deref())?;
     let model = loaded.muscle_model(args.config.as_deref())?;
     let mut cfg = loaded.config;
-    let recording = Recording::load_from(&args.trial, args.data_dir.as_deref())?;
+    // The legs analysed reach the calibration: one that is not may be left uncalibrated.
+    let legs: Vec<Leg> = cfg.legs().collect();
+    let recording = Recording::load_for(&args.trial, args.data_dir.as_deref(), &legs)?;
     recording.manifest.apply_to(&mut cfg);
     for note in &recording.notes {
         eprintln!("analyze: {note}");
