@@ -96,13 +96,16 @@ pub fn calibrate_and_run(
         })?;
         gains.rounds += 1;
         let moved = refit(&mut gains, &sums, |label| cfg.emg.maximum_v.contains_key(label));
-        let done = weight > 0.0 && (moved <= GAIN_TOLERANCE || gains.rounds >= MAX_ROUNDS);
+        // With `[emg] weight = 0` the EMG informs nothing: the plain round is the answer, and
+        // its fit the gains.
+        let informed = weight == cfg.emg.weight;
+        let done = informed && (moved <= GAIN_TOLERANCE || gains.rounds >= MAX_ROUNDS);
         if done {
             gains.converged = moved <= GAIN_TOLERANCE;
             let final_cfg = with_gains(cfg, &gains, cfg.emg.weight);
             // The last round ran with the gains before this refit: rerun with the final ones
-            // unless they did not move.
-            if moved == 0.0 {
+            // unless they did not move (or inform nothing).
+            if moved == 0.0 || cfg.emg.weight == 0.0 {
                 return Ok((analysis, gains, final_cfg));
             }
             let analysis = run_observed(&final_cfg, model.clone(), samples, emg, time_origin_s, &mut |_, _| {})?;
