@@ -177,6 +177,46 @@ fn in_vivo_dir() -> Option<PathBuf> {
     dir.join("PS_static.trc").exists().then_some(dir)
 }
 
+/// The left leg of `manifest` (in data/in-vivo-PS/) validated against `trial`'s in-vivo
+/// forces, every row printed.
+fn validate_in_vivo(dir: &Path, manifest: &str, trial: &str) -> validation::Validation {
+    let path = common::data(&format!("in-vivo-PS/{manifest}.toml"));
+    let recording = Recording::load_from(&path, Some(dir)).unwrap();
+    let mut cfg = Config::default();
+    recording.manifest.apply_to(&mut cfg);
+    let a = analysis::analyze(&cfg, &recording).unwrap();
+    let csv = dir.join(format!("PS_ngait_og_{trial}_invivo.csv"));
+    let reference =
+        validation::read_reference(&csv, &validation::ReferenceColumns::default()).unwrap();
+    let settings = ValidationSettings {
+        leg: Leg::Left,
+        lag_search_s: 0.05,
+    };
+    let v = validation::validate(&a, &reference, &settings).unwrap();
+    for (e, agreements) in &v.estimators {
+        for (c, a) in Compartment::ALL.iter().zip(agreements) {
+            let p = &a.peaks[0];
+            eprintln!(
+                "{manifest} {:<22} {:<7} RMS {:>4.0} N  r {:>5.2}  bias {:>+5.0} N  peaks {:+.0} % / {:+.0} %  lag {:+.1} ms (RMS {:.0} N)",
+                e.name(),
+                c.name(),
+                a.rms_n,
+                a.r.unwrap_or(f64::NAN),
+                a.bias_n,
+                p.first.error_pct,
+                p.second.error_pct,
+                a.best_lag_s * 1e3,
+                a.at_best_lag.rms_n,
+            );
+        }
+    }
+    eprintln!(
+        "{manifest} envelope holds the reference over {:.0} % of stance",
+        100.0 * v.envelope_inside_share
+    );
+    v
+}
+
 #[test]
 fn the_in_vivo_trials_validate() {
     let Some(dir) = in_vivo_dir() else {
@@ -187,49 +227,26 @@ fn the_in_vivo_trials_validate() {
         return;
     };
     for trial in ["ss1", "ss3"] {
-        let manifest = common::data(&format!("in-vivo-PS/{trial}.toml"));
-        let recording = Recording::load_from(&manifest, Some(&dir)).unwrap();
-        let mut cfg = Config::default();
-        recording.manifest.apply_to(&mut cfg);
-        let a = analysis::analyze(&cfg, &recording).unwrap();
-        let csv = dir.join(format!("PS_ngait_og_{trial}_invivo.csv"));
-        let reference =
-            validation::read_reference(&csv, &validation::ReferenceColumns::default()).unwrap();
-        let settings = ValidationSettings {
-            leg: Leg::Left,
-            lag_search_s: 0.05,
-        };
-        let v = validation::validate(&a, &reference, &settings).unwrap();
+        let plain = validate_in_vivo(&dir, trial, trial);
         // One left stance, foot strike to foot off: 65 of the cycle's 101 samples.
-        assert_eq!(v.steps.len(), 1, "{trial}");
+        assert_eq!(plain.steps.len(), 1, "{trial}");
         assert!(
-            (60..=70).contains(&v.stance_samples),
+            (60..=70).contains(&plain.stance_samples),
             "{trial}: {}",
-            v.stance_samples
-        );
-        for (e, agreements) in &v.estimators {
-            for (c, a) in Compartment::ALL.iter().zip(agreements) {
-                let p = &a.peaks[0];
-                eprintln!(
-                    "{trial} {:<22} {:<7} RMS {:>4.0} N  r {:>5.2}  bias {:>+5.0} N  peaks {:+.0} % / {:+.0} %  lag {:+.1} ms (RMS {:.0} N)",
-                    e.name(),
-                    c.name(),
-                    a.rms_n,
-                    a.r.unwrap_or(f64::NAN),
-                    a.bias_n,
-                    p.first.error_pct,
-                    p.second.error_pct,
-                    a.best_lag_s * 1e3,
-                    a.at_best_lag.rms_n,
-                );
-            }
-        }
-        eprintln!(
-            "{trial} envelope holds the reference over {:.0} % of stance",
-            100.0 * v.envelope_inside_share
+            plain.stance_samples
         );
         // The medial curve's shape follows the implant's (docs/validation.md has the figures).
-        let medial = &v.estimators[0].1[0];
+        let medial = &plain.estimators[0].1[0];
         assert!(medial.r.unwrap() > 0.7, "{trial}: {:?}", medial.r);
+        // The EMG-informed solve lowers the primary's total error (docs/validation.md: from
+        // 339 / 478 N to 243 / 403 N).
+        let informed = validate_in_vivo(&dir, &format!("{trial}-emg"), trial);
+        let total = |v: &validation::Validation| v.estimators[0].1[2].rms_n;
+        assert!(
+            total(&informed) < total(&plain) - 50.0,
+            "{trial}: {} vs {}",
+            total(&informed),
+            total(&plain)
+        );
     }
 }
