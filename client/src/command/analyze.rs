@@ -5,29 +5,21 @@ use std::io::{BufWriter, Write};
 
 use anyhow::Context;
 
-use genu_client::analysis;
 use genu_client::emg_gains::EmgGains;
-use genu_client::recording::Recording;
 use genu_client::trial::mot::write_sto;
 use genu_schemas::{Leg, flags};
 
 use crate::cli::AnalyzeArgs;
 
 pub fn run(args: AnalyzeArgs) -> anyhow::Result<()> {
-    let loaded = super::LoadedConfig::from_arg(args.config.as_deref())?;
-    let model = loaded.muscle_model(args.config.as_deref())?;
-    let mut cfg = loaded.config;
-    // The legs analysed reach the calibration: one that is not may be left uncalibrated.
-    let legs: Vec<Leg> = cfg.legs().collect();
-    let recording = Recording::load_for(&args.trial, args.data_dir.as_deref(), &legs)?;
-    recording.manifest.apply_to(&mut cfg);
-    for note in &recording.notes {
-        eprintln!("analyze: {note}");
-    }
-    let (result, gains) = analysis::analyze_emg(&cfg, model, &recording)?;
-    if let Some(g) = &gains {
-        print_emg_gains("analyze", g);
-    }
+    let trial = super::OfflineTrial::load(
+        "analyze",
+        args.config.as_deref(),
+        &args.trial,
+        args.data_dir.as_deref(),
+    )?;
+    let result = trial.analyze("analyze")?;
+    let (cfg, recording) = (trial.config, trial.recording);
 
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;

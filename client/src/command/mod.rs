@@ -58,3 +58,47 @@ impl LoadedConfig {
         )?)
     }
 }
+
+/// A trial loaded for an offline verb: the `--config` (or defaults) with the manifest's
+/// subject applied, its muscle model, and the recording, whose reader notes are printed
+/// after `verb: `.
+pub struct OfflineTrial {
+    pub config: genu_daemon::config::Config,
+    pub model: genu_daemon::muscles::MuscleModel,
+    pub recording: genu_client::recording::Recording,
+}
+
+impl OfflineTrial {
+    pub fn load(
+        verb: &str,
+        config: Option<&std::path::Path>,
+        trial: &std::path::Path,
+        data_dir: Option<&std::path::Path>,
+    ) -> anyhow::Result<OfflineTrial> {
+        let loaded = LoadedConfig::from_arg(config)?;
+        let model = loaded.muscle_model(config)?;
+        let mut cfg = loaded.config;
+        // The legs analysed reach the calibration: one that is not may be left uncalibrated.
+        let legs: Vec<genu_schemas::Leg> = cfg.legs().collect();
+        let recording = genu_client::recording::Recording::load_for(trial, data_dir, &legs)?;
+        recording.manifest.apply_to(&mut cfg);
+        for note in &recording.notes {
+            eprintln!("{verb}: {note}");
+        }
+        Ok(OfflineTrial {
+            config: cfg,
+            model,
+            recording,
+        })
+    }
+
+    /// The analysis, with the EMG gains printed when it calibrated any.
+    pub fn analyze(&self, verb: &str) -> anyhow::Result<genu_client::analysis::Analysis> {
+        let (analysis, gains) =
+            genu_client::analysis::analyze_emg(&self.config, self.model.clone(), &self.recording)?;
+        if let Some(g) = &gains {
+            analyze::print_emg_gains(verb, g);
+        }
+        Ok(analysis)
+    }
+}

@@ -4,8 +4,7 @@
 use anyhow::Context;
 use serde_json::{Value, json};
 
-use genu_client::analysis::{self, Analysis};
-use genu_client::recording::Recording;
+use genu_client::analysis::Analysis;
 use genu_client::validation::{
     self, Agreement, Compartment, LegCurves, PeakError, ReferenceColumns, ReferenceSample,
     Validation, ValidationSettings,
@@ -15,20 +14,14 @@ use genu_schemas::Leg;
 use crate::cli::ValidateArgs;
 
 pub fn run(args: ValidateArgs) -> anyhow::Result<()> {
-    let loaded = super::LoadedConfig::from_arg(args.config.as_deref())?;
-    let model = loaded.muscle_model(args.config.as_deref())?;
-    let mut cfg = loaded.config;
-    // The legs analysed reach the calibration: one that is not may be left uncalibrated.
-    let legs: Vec<Leg> = cfg.legs().collect();
-    let recording = Recording::load_for(&args.trial, args.data_dir.as_deref(), &legs)?;
-    recording.manifest.apply_to(&mut cfg);
-    for note in &recording.notes {
-        eprintln!("validate: {note}");
-    }
-    let (analysis, gains) = analysis::analyze_emg(&cfg, model, &recording)?;
-    if let Some(g) = &gains {
-        super::analyze::print_emg_gains("validate", g);
-    }
+    let trial = super::OfflineTrial::load(
+        "validate",
+        args.config.as_deref(),
+        &args.trial,
+        args.data_dir.as_deref(),
+    )?;
+    let analysis = trial.analyze("validate")?;
+    let recording = trial.recording;
     let reference = validation::read_reference(&args.reference, &columns(&args))?;
     let leg = match args.leg {
         Some(l) => l.leg(),
