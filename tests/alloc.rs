@@ -7,7 +7,7 @@
 use genu_client::replay::TrialSample;
 use genu_client::synthetic::{SyntheticConfig, SyntheticGait};
 use genu_daemon::alloc_count::{self, CountingAllocator};
-use genu_daemon::config::Config;
+use genu_daemon::config::{Config, MusclePhysiology};
 use genu_daemon::pipeline::Pipeline;
 
 #[global_allocator]
@@ -40,21 +40,35 @@ fn corrupt(samples: &mut [TrialSample]) {
 
 #[test]
 fn warm_frames_allocate_nothing() {
-    count_allocations(false);
+    count_allocations(false, MusclePhysiology::Ideal);
 }
 
 #[test]
 fn bad_input_and_restarts_allocate_nothing() {
-    count_allocations(true);
+    count_allocations(true, MusclePhysiology::Ideal);
 }
 
-fn count_allocations(corrupted: bool) {
+/// Force–length–velocity static optimisation: lengths, joint velocities and strengths per
+/// frame, and rows rebuilt whenever q̇ changes.
+#[test]
+fn warm_frames_with_thelen2003_strengths_allocate_nothing() {
+    count_allocations(false, MusclePhysiology::Thelen2003);
+}
+
+#[test]
+fn bad_input_and_restarts_with_thelen2003_strengths_allocate_nothing() {
+    count_allocations(true, MusclePhysiology::Thelen2003);
+}
+
+fn count_allocations(corrupted: bool, physiology: MusclePhysiology) {
     let samples: Vec<TrialSample> = SyntheticGait::new(SyntheticConfig {
         steps: Some(12),
         ..SyntheticConfig::default()
     })
     .collect();
-    let mut pipeline = Pipeline::new(&Config::default()).unwrap();
+    let mut cfg = Config::default();
+    cfg.solver.muscle_physiology = physiology;
+    let mut pipeline = Pipeline::new(&cfg).unwrap();
     let (warm, hot) = samples.split_at(samples.len() / 4);
     let mut hot = hot.to_vec();
     if corrupted {
@@ -97,7 +111,7 @@ fn count_allocations(corrupted: bool) {
     );
 }
 
-/// What force–length–velocity scaling will add to a frame: the lengths in the muscle
+/// What force–length–velocity scaling adds to a frame: the lengths in the muscle
 /// evaluation and each muscle's strength. Neither may allocate.
 #[test]
 fn muscle_lengths_and_strength_allocate_nothing() {

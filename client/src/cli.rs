@@ -184,6 +184,10 @@ pub struct BenchQpArgs {
     /// Trial manifest (default: the bundled data/vicon-walking/trial.toml).
     #[arg(long, value_name = "TRIAL.toml")]
     pub trial: Option<PathBuf>,
+    /// genud configuration to bench with (e.g. `[solver] muscle_physiology`); the trial's
+    /// subject and plate mapping apply on top. Default: the defaults.
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
 }
 
 #[derive(Debug, Args)]

@@ -136,40 +136,70 @@ impl EmgConfig {
         self.muscles.iter().find_map(|(label, names)| {
             names
                 .iter()
-                .find(|n| crate::static_opt::emg_muscles(model, leg.into(), n).next().is_none())
+                .find(|n| {
+                    crate::static_opt::emg_muscles(model, leg.into(), n)
+                        .next()
+                        .is_none()
+                })
                 .map(|n| (label.clone(), n.clone()))
         })
     }
 
     fn validate(&self, bad: &dyn Fn(&str, String) -> ConfigError) -> Result<(), ConfigError> {
         if !(self.weight.is_finite() && (0.0..=100.0).contains(&self.weight)) {
-            return Err(bad("emg.weight", format!("must be 0–100, got {}", self.weight)));
+            return Err(bad(
+                "emg.weight",
+                format!("must be 0–100, got {}", self.weight),
+            ));
         }
         if self.muscles.len() > crate::emg::MAX_EMG_CHANNELS {
             let max = crate::emg::MAX_EMG_CHANNELS;
-            return Err(bad("emg.muscles", format!("at most {max} channels, got {}", self.muscles.len())));
+            return Err(bad(
+                "emg.muscles",
+                format!("at most {max} channels, got {}", self.muscles.len()),
+            ));
         }
         if !self.muscles.is_empty() && self.leg.is_none() {
-            return Err(bad("emg.leg", "name the leg the electrodes are on: \"right\" or \"left\"".into()));
+            return Err(bad(
+                "emg.leg",
+                "name the leg the electrodes are on: \"right\" or \"left\"".into(),
+            ));
         }
         for (label, v) in &self.maximum_v {
             if !self.muscles.contains_key(label) {
-                return Err(bad(&format!("emg.maximum_v.{label}"), "no such channel in [emg.muscles]".into()));
+                return Err(bad(
+                    &format!("emg.maximum_v.{label}"),
+                    "no such channel in [emg.muscles]".into(),
+                ));
             }
             if !(v.is_finite() && *v > 0.0) {
-                return Err(bad(&format!("emg.maximum_v.{label}"), format!("must be > 0, got {v}")));
+                return Err(bad(
+                    &format!("emg.maximum_v.{label}"),
+                    format!("must be > 0, got {v}"),
+                ));
             }
         }
-        for (key, v) in [("emg.high_pass_hz", self.high_pass_hz), ("emg.low_pass_hz", self.low_pass_hz), ("emg.envelope_hz", self.envelope_hz), ("emg.max_age_ms", self.max_age_ms)] {
+        for (key, v) in [
+            ("emg.high_pass_hz", self.high_pass_hz),
+            ("emg.low_pass_hz", self.low_pass_hz),
+            ("emg.envelope_hz", self.envelope_hz),
+            ("emg.max_age_ms", self.max_age_ms),
+        ] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(bad(key, format!("must be > 0, got {v}")));
             }
         }
         if !(self.rate_hz.is_finite() && self.rate_hz >= 0.0) {
-            return Err(bad("emg.rate_hz", format!("must be ≥ 0, got {}", self.rate_hz)));
+            return Err(bad(
+                "emg.rate_hz",
+                format!("must be ≥ 0, got {}", self.rate_hz),
+            ));
         }
         if self.high_pass_hz >= self.low_pass_hz {
-            return Err(bad("emg.high_pass_hz", format!("must be below emg.low_pass_hz ({})", self.low_pass_hz)));
+            return Err(bad(
+                "emg.high_pass_hz",
+                format!("must be below emg.low_pass_hz ({})", self.low_pass_hz),
+            ));
         }
         Ok(())
     }
@@ -408,6 +438,12 @@ pub struct PlateSurface {
     pub corners_m: Vec<[f64; 2]>,
 }
 
+/// What to do when `thelen2003` is asked of a model without physiology.
+pub const NO_PHYSIOLOGY_FIX: &str = "\"thelen2003\" needs each muscle's Thelen 2003 parameters and \
+    musculotendon length, which a genu-muscle-model/1 file lacks: re-export the model with \
+    models/export_gait2392.py (genu-muscle-model/2), drop [subject] model for the embedded one, \
+    or set muscle_physiology = \"ideal\"";
+
 /// `[solver]`.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -420,6 +456,23 @@ pub struct SolverConfig {
     pub reserve_strength_nm: f64,
     /// Balance hip rotation too (docs/static-optimisation.md's optional row). Default false.
     pub balance_hip_rotation: bool,
+    /// Each muscle's strength in the QP: `ideal` (F0, the default) or `thelen2003` (F0·fL·fV·cos α
+    /// at the frame's length and lengthening speed, plus its passive force as a known force;
+    /// docs/static-optimisation.md). `thelen2003` needs a `genu-muscle-model/2` file. Fixed at
+    /// start-up.
+    pub muscle_physiology: MusclePhysiology,
+}
+
+/// `[solver] muscle_physiology`: how a muscle's activation becomes force in static optimisation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum MusclePhysiology {
+    /// F = F0·a: an ideal force generator (the default; what genu did before the option).
+    #[default]
+    Ideal,
+    /// F = F0·fL·fV·cos α·a + F0·fPE·cos α, rigid tendon (Thelen 2003, J Biomech Eng 125:70–77),
+    /// as OpenSim's static optimisation does with `use_muscle_physiology`.
+    Thelen2003,
 }
 
 impl Default for SolverConfig {
@@ -428,6 +481,7 @@ impl Default for SolverConfig {
             budget_us: 100.0,
             reserve_strength_nm: 5.0,
             balance_hip_rotation: false,
+            muscle_physiology: MusclePhysiology::Ideal,
         }
     }
 }
@@ -778,6 +832,16 @@ impl Config {
             key: "subject.model".to_string(),
             message: e.to_string(),
         })?;
+        // Without Thelen parameters and lengths the strengths would silently be F0·cos α₀.
+        if self.solver.muscle_physiology == MusclePhysiology::Thelen2003 && !model.has_physiology()
+        {
+            return Err(ConfigError::Invalid {
+                origin: origin.to_string(),
+                line: line_of_key(text, "solver.muscle_physiology"),
+                key: "solver.muscle_physiology".to_string(),
+                message: NO_PHYSIOLOGY_FIX.to_string(),
+            });
+        }
         // An EMG channel mapped to a muscle the model does not have would inform nothing.
         if let Some((label, name)) = self.emg.unknown_muscle(&model) {
             let key = format!("emg.muscles.{label}");

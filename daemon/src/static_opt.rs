@@ -8,10 +8,17 @@
 //! the last good solution; and the near-optimal envelope of F_M. Assumes the muscle model's
 //! knee line (axial cosine c, frontal moment arm w = c·u) and the external knee load from
 //! `mechanics`. Reads no clock: the caller's `should_stop` bounds each solve.
+//!
+//! F0ᵢ is each muscle's force per unit activation for `[solver] muscle_physiology = "ideal"`;
+//! under `"thelen2003"` it is F0ᵢ·fL·fV·cos α at the frame's length and lengthening speed, and
+//! each muscle's passive force is a known load on both sides of the rows (`strength`; OpenSim's
+//! static optimisation with `use_muscle_physiology`, Thelen 2003, J Biomech Eng 125:70–77).
+
+mod strength;
 
 use genu_schemas::{Leg, flags};
 
-use crate::config::{Config, MuscleScalingSource};
+use crate::config::{Config, MusclePhysiology, MuscleScalingSource, NO_PHYSIOLOGY_FIX};
 use crate::contact::{ContactForces, ContactGeometry, split_point_contact};
 use crate::emg::EmgActivations;
 use crate::muscles::{
@@ -20,6 +27,19 @@ use crate::muscles::{
 };
 use crate::qp::clarabel::ClarabelQp;
 use crate::qp::{ActiveSetSolver, MAX_VARS, QpError, QpProblem, QpStatus, Start, WorkingSet};
+
+use strength::MuscleStrengths;
+
+/// Why static optimisation could not be set up.
+#[derive(Debug, thiserror::Error)]
+pub enum StaticOptError {
+    /// The problem could not be sized for the model.
+    #[error(transparent)]
+    Qp(#[from] QpError),
+    /// `muscle_physiology = "thelen2003"` with a model that has no physiology (a `/1` file).
+    #[error("solver.muscle_physiology: {NO_PHYSIOLOGY_FIX}")]
+    NoPhysiology,
+}
 
 /// Coordinates balanced by default: hip flexion, hip adduction, knee, ankle (docs/static-optimisation.md).
 /// Hip rotation is optional (`[solver] balance_hip_rotation`).
@@ -62,7 +82,7 @@ pub struct LegSolution {
     pub iterations: u32,
     /// Medial, lateral and total contact force with muscles.
     pub contact: ContactForces,
-    /// Σ F0ᵢaᵢcᵢ, the muscles' share of the axial load, N.
+    /// Σ Fᵢaᵢcᵢ (+ Σ F_pass,ᵢ·cᵢ under `thelen2003`), the muscles' share of the axial load, N.
     pub muscle_axial_n: f64,
     /// |Rⱼρⱼ| summed over the balanced coordinates, N·m. With quadratic reserves this is
     /// never zero (each reserve carries Rⱼ²·λⱼ/2, λⱼ the multiplier of its balance row), so
@@ -104,6 +124,10 @@ pub struct LegLoadInput {
     pub segment_lengths: SegmentLengths,
     /// The EMG estimates current at this frame (none valid without EMG).
     pub emg: EmgActivations,
+    /// Joint velocities q̇, rad/s, wire order: what the muscles' lengthening speeds come from
+    /// under `muscle_physiology = "thelen2003"` (ignored for `ideal`). The pipeline derives
+    /// them from consecutive poses (`pipeline::velocity`).
+    pub q_dot_rad_per_s: [f64; 5],
 }
 
 struct LegWork {
@@ -113,6 +137,11 @@ struct LegWork {
     envelope_scale: [f64; 2],
     clarabel: Option<ClarabelQp>,
     muscles: LegMuscles,
+    /// Each muscle's force per unit activation and passive force at the rows' state.
+    strengths: MuscleStrengths,
+    /// The passive forces' known loads at the rows' state: Σ F_pass·r about each balanced
+    /// coordinate (row order), Σ F_pass·c and Σ F_pass·w. Zero for `ideal`.
+    passive: PassiveLoad,
     last_good: [f64; MAX_VARS],
     has_good: bool,
     /// Warm starts across loadings: the main solver's, then each envelope bound's.
@@ -127,6 +156,17 @@ struct LegWork {
     cost_constant: f64,
     /// Bit k set when EMG channel k is in this frame's objective.
     emg_used: u32,
+}
+
+/// What the muscles' passive forces add to a leg's loads, independently of the activations.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+struct PassiveLoad {
+    /// Σᵢ F_pass,ᵢ·rᵢⱼ per balanced coordinate (row order), N·m.
+    moments_nm: [f64; 5],
+    /// Σᵢ F_pass,ᵢ·cᵢ, N: compresses the knee like the activated share.
+    axial_n: f64,
+    /// Σᵢ F_pass,ᵢ·wᵢ, N·m: adds to the medial side like the activated share.
+    frontal_nm: f64,
 }
 
 /// Marks a muscle no EMG channel informs.
@@ -156,9 +196,7 @@ pub fn emg_muscles<'a>(
         .muscles(leg)
         .iter()
         .enumerate()
-        .filter(move |(_, m)| {
-            m.name.strip_suffix(suffix) == Some(name) || m.group.name() == name
-        })
+        .filter(move |(_, m)| m.name.strip_suffix(suffix) == Some(name) || m.group.name() == name)
         .map(|(i, _)| i)
 }
 
@@ -188,6 +226,9 @@ impl EmgTracking {
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct RowsKey {
     q_rad: [f64; 5],
+    /// q̇ under `thelen2003` (fV and the lengthening speeds depend on it); zero for `ideal`,
+    /// whose rows do not.
+    q_dot_rad_per_s: [f64; 5],
     scaling: Scaling,
     geometry: ContactGeometry,
     clamped: u8,
@@ -254,6 +295,8 @@ pub struct StaticOptimisation {
     /// The muscle outputs the rows use: moment arms about the balanced coordinates, c and w.
     outputs: MuscleOutputs,
     reserve_strength_nm: f64,
+    /// `[solver] muscle_physiology`.
+    physiology: MusclePhysiology,
     envelope_epsilon: f64,
     /// Wᵢ per leg and muscle, the activations' own weights.
     weights: [[f64; MAX_MUSCLES_PER_LEG]; 2],
@@ -301,7 +344,11 @@ const ENVELOPE_ABSOLUTE_TOLERANCE_N: f64 = 1.0;
 impl StaticOptimisation {
     /// Builds the problems for the model's muscles. Allocates; nothing after this does,
     /// except the Clarabel fallback (one allocation per Clarabel solve, in Clarabel).
-    pub fn new(cfg: &Config, model: MuscleModel) -> Result<StaticOptimisation, QpError> {
+    pub fn new(cfg: &Config, model: MuscleModel) -> Result<StaticOptimisation, StaticOptError> {
+        let physiology = cfg.solver.muscle_physiology;
+        if physiology == MusclePhysiology::Thelen2003 && !model.has_physiology() {
+            return Err(StaticOptError::NoPhysiology);
+        }
         let mut rows = [0usize; 5];
         let mut row_count = 0;
         for r in DEFAULT_ROWS {
@@ -360,6 +407,8 @@ impl StaticOptimisation {
                 envelope_scale: [1.0, 1.0],
                 clarabel,
                 muscles: LegMuscles::default(),
+                strengths: MuscleStrengths::default(),
+                passive: PassiveLoad::default(),
                 last_good: [0.0; MAX_VARS],
                 has_good: false,
                 onset: [OnsetWarmStart::default(); 3],
@@ -378,10 +427,17 @@ impl StaticOptimisation {
             rows,
             row_count,
             outputs: MuscleOutputs {
-                coordinates: rows[..row_count].iter().fold(0, |mask, &j| mask | (1 << j)),
+                // Lengthening speeds need the arms about every coordinate, balanced or not.
+                coordinates: match physiology {
+                    MusclePhysiology::Ideal => {
+                        rows[..row_count].iter().fold(0, |mask, &j| mask | (1 << j))
+                    }
+                    MusclePhysiology::Thelen2003 => MuscleOutputs::ALL.coordinates,
+                },
                 medial_offset: false,
             },
             reserve_strength_nm: cfg.solver.reserve_strength_nm,
+            physiology,
             envelope_epsilon: cfg.estimators.envelope_epsilon,
             weights,
             emg: EmgTracking::from_config(cfg, &model),
@@ -402,73 +458,141 @@ impl StaticOptimisation {
         load: &LegLoadInput,
         geometry: &ContactGeometry,
     ) -> u8 {
-        let w = &mut self.legs[leg.index()];
         let scaling = match self.scaling_source {
             MuscleScalingSource::Kinematics => {
                 Scaling::from_lengths(self.model.segments(leg), &load.segment_lengths)
             }
             _ => self.scaling[leg.index()],
         };
-        let (dm, dl) = (geometry.medial_offset_m, geometry.lateral_offset_m);
-        let d = dm + dl;
-        let same_rows = w.rows_from.is_some_and(|k| {
-            k.q_rad == load.q_rad && k.scaling == scaling && k.geometry == *geometry
-        });
+        let key = RowsKey {
+            q_rad: load.q_rad,
+            q_dot_rad_per_s: match self.physiology {
+                MusclePhysiology::Ideal => [0.0; 5],
+                MusclePhysiology::Thelen2003 => load.q_dot_rad_per_s,
+            },
+            scaling,
+            geometry: *geometry,
+            clamped: 0,
+        };
+        let w = &self.legs[leg.index()];
+        let same_rows = w
+            .rows_from
+            .is_some_and(|k| RowsKey { clamped: 0, ..k } == key);
         if !same_rows {
-            let clamped = self.model.evaluate_selected(
-                leg,
-                &load.q_rad,
-                self.quadriceps,
-                &scaling,
-                self.outputs,
-                &mut w.muscles,
-            );
-            let m = w.muscles.count;
-            // Equality rows: Σ F0·a·r + R·ρ = −τ_ext.
-            for (k, &j) in self.rows[..self.row_count].iter().enumerate() {
-                let row = w.problem.eq_row_mut(k);
-                for (i, s) in w.muscles.as_slice().iter().enumerate() {
-                    row[i] = s.max_isometric_force_n * s.moment_arms_m[j];
-                }
-                for kk in 0..self.row_count {
-                    row[m + kk] = if kk == k {
-                        self.reserve_strength_nm
-                    } else {
-                        0.0
-                    };
-                }
-            }
-            // F_M = (d_L·F_tot + M)/d ≥ 0 and F_L = (d_M·F_tot − M)/d ≥ 0, with
-            // F_tot = F_ext + Σ F0·a·c and M = KAM + Σ F0·a·w (contact::split_point_contact;
-            // the plateau tilt is already in F_ext, the GRF along the tilted normal).
-            // F_M ≥ 0 is row 0 (lever d_L, +M), F_L ≥ 0 is row 1 (lever d_M, −M).
-            for (r, lever, sign) in [(0, dl, 1.0), (1, dm, -1.0)] {
-                let row = w.problem.in_row_mut(r);
-                for (i, s) in w.muscles.as_slice().iter().enumerate() {
-                    row[i] = s.max_isometric_force_n
-                        * (lever * s.knee_axial_cosine + sign * s.knee_frontal_moment_arm_m)
-                        / d;
-                }
-                row[m..m + self.row_count].fill(0.0);
-            }
-            w.rows_from = Some(RowsKey {
-                q_rad: load.q_rad,
-                scaling,
-                geometry: *geometry,
-                clamped,
-            });
+            let clamped = self.evaluate_muscles(leg, &key);
+            self.write_rows(leg, geometry);
+            self.legs[leg.index()].rows_from = Some(RowsKey { clamped, ..key });
         }
-        for (k, &j) in self.rows[..self.row_count].iter().enumerate() {
-            w.problem.b_eq_mut()[k] = -load.external_moments_nm[j];
-        }
-        for (r, lever, sign) in [(0, dl, 1.0), (1, dm, -1.0)] {
-            w.problem.b_in_mut()[r] = -(lever * load.external_axial_n + sign * load.kam_nm) / d;
-        }
+        self.write_right_hand_sides(leg, load, geometry);
         self.write_emg_terms(leg, &load.emg);
         let w = &mut self.legs[leg.index()];
         // The main solve and up to four envelope solves share these rows.
         w.problem.precompute();
         w.rows_from.map_or(0, |k| k.clamped)
+    }
+
+    /// Evaluates `leg`'s muscles at the key's state, their strengths and their passive loads.
+    /// Returns the mask of clamped coordinates.
+    fn evaluate_muscles(&mut self, leg: Leg, key: &RowsKey) -> u8 {
+        let w = &mut self.legs[leg.index()];
+        let (q, scaling, out) = (&key.q_rad, &key.scaling, &mut w.muscles);
+        // Lengths only when they are used: they are a fifth of the model's terms.
+        let clamped = match self.physiology {
+            MusclePhysiology::Ideal => {
+                self.model
+                    .evaluate_selected(leg, q, self.quadriceps, scaling, self.outputs, out)
+            }
+            MusclePhysiology::Thelen2003 => self.model.evaluate_with_lengths(
+                leg,
+                q,
+                self.quadriceps,
+                scaling,
+                self.outputs,
+                out,
+            ),
+        };
+        w.strengths.update(
+            self.physiology,
+            self.model.muscles(leg),
+            &w.muscles,
+            &key.scaling,
+            &key.q_dot_rad_per_s,
+        );
+        let mut passive = PassiveLoad::default();
+        let forces = w.muscles.as_slice().iter().zip(&w.strengths.passive_n);
+        for (s, &f) in forces.filter(|(_, f)| **f != 0.0) {
+            for (k, &j) in self.rows[..self.row_count].iter().enumerate() {
+                passive.moments_nm[k] += f * s.moment_arms_m[j];
+            }
+            passive.axial_n += f * s.knee_axial_cosine;
+            passive.frontal_nm += f * s.knee_frontal_moment_arm_m;
+        }
+        w.passive = passive;
+        clamped
+    }
+
+    /// Writes `leg`'s rows from its evaluated muscles and strengths: each muscle's column is
+    /// its force per unit activation (F0 for `ideal`, F0·fL·fV·cos α for `thelen2003`, as
+    /// OpenSim's static optimisation puts it in place of F0) times its lever in each row.
+    fn write_rows(&mut self, leg: Leg, geometry: &ContactGeometry) {
+        let w = &mut self.legs[leg.index()];
+        let m = w.muscles.count;
+        let strength = &w.strengths.active_n;
+        // Equality rows: Σ F·a·r + R·ρ = −τ_ext (− the passive moments, right-hand side).
+        for (k, &j) in self.rows[..self.row_count].iter().enumerate() {
+            let row = w.problem.eq_row_mut(k);
+            for (i, s) in w.muscles.as_slice().iter().enumerate() {
+                row[i] = strength[i] * s.moment_arms_m[j];
+            }
+            for kk in 0..self.row_count {
+                row[m + kk] = if kk == k {
+                    self.reserve_strength_nm
+                } else {
+                    0.0
+                };
+            }
+        }
+        // F_M = (d_L·F_tot + M)/d ≥ 0 and F_L = (d_M·F_tot − M)/d ≥ 0, with
+        // F_tot = F_ext + Σ F·a·c and M = KAM + Σ F·a·w (contact::split_point_contact;
+        // the plateau tilt is already in F_ext, the GRF along the tilted normal).
+        // F_M ≥ 0 is row 0 (lever d_L, +M), F_L ≥ 0 is row 1 (lever d_M, −M).
+        let (dm, dl) = (geometry.medial_offset_m, geometry.lateral_offset_m);
+        let d = dm + dl;
+        for (r, lever, sign) in [(0, dl, 1.0), (1, dm, -1.0)] {
+            let row = w.problem.in_row_mut(r);
+            for (i, s) in w.muscles.as_slice().iter().enumerate() {
+                row[i] = strength[i]
+                    * (lever * s.knee_axial_cosine + sign * s.knee_frontal_moment_arm_m)
+                    / d;
+            }
+            row[m..m + self.row_count].fill(0.0);
+        }
+    }
+
+    /// Writes `leg`'s right-hand sides: the external moments and knee load, and under
+    /// `thelen2003` the passive forces' known share of both (moved to the right-hand side:
+    /// −Σ F_pass·r in the balance rows; F_tot and M each gain Σ F_pass·c and Σ F_pass·w).
+    fn write_right_hand_sides(
+        &mut self,
+        leg: Leg,
+        load: &LegLoadInput,
+        geometry: &ContactGeometry,
+    ) {
+        let w = &mut self.legs[leg.index()];
+        let (dm, dl) = (geometry.medial_offset_m, geometry.lateral_offset_m);
+        let d = dm + dl;
+        let (axial_n, kam_nm) = known_knee_load(self.physiology, &w.passive, load);
+        for (k, &j) in self.rows[..self.row_count].iter().enumerate() {
+            w.problem.b_eq_mut()[k] = match self.physiology {
+                MusclePhysiology::Ideal => -load.external_moments_nm[j],
+                MusclePhysiology::Thelen2003 => {
+                    -load.external_moments_nm[j] - w.passive.moments_nm[k]
+                }
+            };
+        }
+        for (r, lever, sign) in [(0, dl, 1.0), (1, dm, -1.0)] {
+            w.problem.b_in_mut()[r] = -(lever * axial_n + sign * kam_nm) / d;
+        }
     }
 
     /// Writes the objective's EMG terms for `leg`: W_e·(aᵢ − eᵢ)² for every muscle whose
@@ -599,11 +723,7 @@ impl StaticOptimisation {
             matches!(path, SolvePath::Warm | SolvePath::Cold),
         );
         let x = &w.last_good[..n];
-        let (mut axial, mut frontal) = (0.0, 0.0);
-        for (s, a) in w.muscles.as_slice().iter().zip(x.iter()) {
-            axial += s.max_isometric_force_n * a * s.knee_axial_cosine;
-            frontal += s.max_isometric_force_n * a * s.knee_frontal_moment_arm_m;
-        }
+        let (axial, frontal) = muscle_knee_load(w, self.physiology, x);
         let mut reserve_moments_nm = [0.0; 5];
         let mut reserve_activation_peak = 0.0f64;
         for (k, &j) in self.rows[..self.row_count].iter().enumerate() {
@@ -615,11 +735,8 @@ impl StaticOptimisation {
             // `point_contact_external` as published: a compartment that would pull lifts off.
             split_point_contact(geometry, load.external_axial_n, load.kam_nm).lifted_off()
         } else {
-            split_point_contact(
-                geometry,
-                load.external_axial_n + axial,
-                load.kam_nm + frontal,
-            )
+            let (known_axial_n, known_kam_nm) = known_knee_load(self.physiology, &w.passive, load);
+            split_point_contact(geometry, known_axial_n + axial, known_kam_nm + frontal)
         };
         let (envelope_n, envelope_approximate) = if matches!(
             path,
@@ -641,7 +758,10 @@ impl StaticOptimisation {
             path,
             iterations,
             contact,
-            muscle_axial_n: axial,
+            muscle_axial_n: match self.physiology {
+                MusclePhysiology::Ideal => axial,
+                MusclePhysiology::Thelen2003 => axial + w.passive.axial_n,
+            },
             reserve_moment_nm,
             reserve_moments_nm,
             reserve_activation_peak,
@@ -650,6 +770,37 @@ impl StaticOptimisation {
             clamped_coordinates: clamped,
             emg_channels_used: w.emg_used,
         }
+    }
+}
+
+/// Σ F·a·c and Σ F·a·w over `w`'s muscles at activations `x`: the activated muscles' axial
+/// load and frontal moment at the knee, N and N·m (F the force per unit activation).
+fn muscle_knee_load(w: &LegWork, physiology: MusclePhysiology, x: &[f64]) -> (f64, f64) {
+    let (mut axial, mut frontal) = (0.0, 0.0);
+    let states = w.muscles.as_slice().iter().zip(x.iter());
+    for ((s, a), f) in states.zip(&w.strengths.active_n) {
+        // `ideal` keeps the product's order F0·a·c, so its output is bit-identical.
+        debug_assert!(physiology != MusclePhysiology::Ideal || *f == s.max_isometric_force_n);
+        axial += f * a * s.knee_axial_cosine;
+        frontal += f * a * s.knee_frontal_moment_arm_m;
+    }
+    (axial, frontal)
+}
+
+/// The knee's axial load and frontal moment before the activated muscles: the external ones,
+/// plus under `thelen2003` the passive forces' share (they compress and tilt the knee whatever
+/// the activations). For `ideal` exactly the external values, so its output is unchanged.
+fn known_knee_load(
+    physiology: MusclePhysiology,
+    passive: &PassiveLoad,
+    load: &LegLoadInput,
+) -> (f64, f64) {
+    match physiology {
+        MusclePhysiology::Ideal => (load.external_axial_n, load.kam_nm),
+        MusclePhysiology::Thelen2003 => (
+            load.external_axial_n + passive.axial_n,
+            load.kam_nm + passive.frontal_nm,
+        ),
     }
 }
 
@@ -731,9 +882,13 @@ fn envelope(
             let status = w.envelope[side].solve(&w.problem, Start::Warm, should_stop);
             iterations_left -= w.envelope[side].iterations().min(iterations_left);
             solved = status == QpStatus::Optimal;
-            let Some(step) =
-                segment_to_budget(&w.problem, &w.base_linear[..n], &w.last_good[..n], w.envelope[side].x(), budget)
-            else {
+            let Some(step) = segment_to_budget(
+                &w.problem,
+                &w.base_linear[..n],
+                &w.last_good[..n],
+                w.envelope[side].x(),
+                budget,
+            ) else {
                 break;
             };
             // −sign·slope > 0: F_M moves the way this side wants (down for the minimum).
@@ -896,6 +1051,7 @@ mod tests {
                 shank_length_m: 0.4,
             },
             emg: EmgActivations::default(),
+            q_dot_rad_per_s: [0.0; 5],
         }
     }
 
@@ -923,7 +1079,9 @@ mod tests {
         let mut cfg = Config::default();
         cfg.emg.weight = weight;
         cfg.emg.leg = Some(crate::config::LegName::Right);
-        cfg.emg.muscles.insert("medgas".into(), vec!["med_gas".into()]);
+        cfg.emg
+            .muscles
+            .insert("medgas".into(), vec!["med_gas".into()]);
         let model = MuscleModel::embedded().unwrap();
         (
             StaticOptimisation::new(&cfg, model).unwrap(),
@@ -952,19 +1110,101 @@ mod tests {
         let mut emg = EmgActivations::default();
         emg.activation[0] = (a_plain + 0.3).min(1.0);
         emg.valid = 1;
-        let with = informed.solve_leg(Leg::Right, &LegLoadInput { emg, ..load }, &geometry, &mut || false);
+        let with = informed.solve_leg(
+            Leg::Right,
+            &LegLoadInput { emg, ..load },
+            &geometry,
+            &mut || false,
+        );
         assert_eq!(with.path, SolvePath::Warm);
         assert_eq!(with.emg_channels_used, 1);
         let a = informed.activations(Leg::Right)[i];
-        assert!(a > a_plain + 0.1 && a <= emg.activation[0], "{a_plain} → {a} (target {})", emg.activation[0]);
+        assert!(
+            a > a_plain + 0.1 && a <= emg.activation[0],
+            "{a_plain} → {a} (target {})",
+            emg.activation[0]
+        );
         // The envelope still brackets the published medial force.
         let (lo, hi) = with.envelope_n;
-        assert!(lo <= with.contact.medial_n && with.contact.medial_n <= hi, "{lo} {hi} {:?}", with.contact);
+        assert!(
+            lo <= with.contact.medial_n && with.contact.medial_n <= hi,
+            "{lo} {hi} {:?}",
+            with.contact
+        );
         // Weight 0 reads the EMG but informs nothing.
         let (mut off, _) = emg_setup(0.0);
         assert!(!off.emg_informs(Leg::Right));
-        let zero = off.solve_leg(Leg::Right, &LegLoadInput { emg, ..load }, &geometry, &mut || false);
+        let zero = off.solve_leg(
+            Leg::Right,
+            &LegLoadInput { emg, ..load },
+            &geometry,
+            &mut || false,
+        );
         assert_eq!(zero.contact, base.contact);
+    }
+
+    fn thelen_setup() -> (StaticOptimisation, ContactGeometry) {
+        let mut cfg = Config::default();
+        cfg.solver.muscle_physiology = MusclePhysiology::Thelen2003;
+        let model = MuscleModel::embedded().unwrap();
+        (
+            StaticOptimisation::new(&cfg, model).unwrap(),
+            ContactGeometry::from_config(&cfg.subject.knee),
+        )
+    }
+
+    #[test]
+    fn thelen2003_rows_follow_the_joint_velocities_and_a_new_q_dot_rebuilds_them() {
+        let (mut so, geometry) = thelen_setup();
+        let still = stance_load(20.0);
+        let at_rest = so.solve_leg(Leg::Right, &still, &geometry, &mut || false);
+        // The same pose, moving: q̇ is part of the rows' key, so the rows are rebuilt and
+        // equal a fresh build's.
+        let moving = LegLoadInput {
+            q_dot_rad_per_s: [0.5, 0.0, 0.0, -3.0, 1.0],
+            ..still
+        };
+        let warm = so.solve_leg(Leg::Right, &moving, &geometry, &mut || false);
+        let (mut fresh, _) = thelen_setup();
+        let reference = fresh.solve_leg(Leg::Right, &moving, &geometry, &mut || false);
+        assert_eq!(so.problem(Leg::Right), fresh.problem(Leg::Right));
+        assert!((warm.contact.medial_n - reference.contact.medial_n).abs() < 1e-6);
+        assert_ne!(warm.contact, at_rest.contact);
+        // The strengths are not F0: the rows differ from the ideal model's.
+        let (mut ideal, _) = setup();
+        ideal.solve_leg(Leg::Right, &still, &geometry, &mut || false);
+        assert_ne!(
+            ideal.problem(Leg::Right).eq_row(0),
+            so.problem(Leg::Right).eq_row(0)
+        );
+        // The envelope brackets the published force.
+        let (lo, hi) = warm.envelope_n;
+        assert!(lo <= warm.contact.medial_n && warm.contact.medial_n <= hi);
+    }
+
+    #[test]
+    fn passive_forces_are_known_loads_in_the_balance_rows_and_the_contact_force() {
+        // Hip flexed with the knee straight stretches the hamstrings past optimal length.
+        let load = LegLoadInput {
+            q_rad: [1.1, 0.0, 0.0, 0.0, 0.0],
+            ..stance_load(20.0)
+        };
+        let (mut so, geometry) = thelen_setup();
+        let solution = so.solve_leg(Leg::Right, &load, &geometry, &mut || false);
+        let w = &so.legs[Leg::Right.index()];
+        assert!(w.passive.axial_n > 1.0, "{:?}", w.passive);
+        for (k, &j) in DEFAULT_ROWS.iter().enumerate() {
+            let want = -load.external_moments_nm[j] - w.passive.moments_nm[k];
+            assert_eq!(w.problem.b_eq()[k], want);
+        }
+        // Published: F_tot = F_ext + Σ F·a·c + Σ F_pass·c.
+        let (activated, _) = muscle_knee_load(w, MusclePhysiology::Thelen2003, &w.last_good);
+        let total = load.external_axial_n + activated + w.passive.axial_n;
+        assert!(
+            (solution.contact.total_n - total).abs() < 1e-9 * total,
+            "{solution:?}"
+        );
+        assert!((solution.muscle_axial_n - activated - w.passive.axial_n).abs() < 1e-9);
     }
 
     #[test]

@@ -20,7 +20,6 @@ use anyhow::Context;
 
 use genu_client::recording::Recording;
 use genu_client::replay::TrialSample;
-use genu_daemon::config::Config;
 use genu_daemon::pipeline::Pipeline;
 use genu_daemon::qp::clarabel::ClarabelQp;
 use genu_daemon::qp::{ActiveSetSolver, QpStatus, Start};
@@ -63,10 +62,15 @@ pub fn run(args: BenchQpArgs) -> anyhow::Result<()> {
     let path = trial_path(&args.trial)?;
     let recording =
         Recording::load(&path).with_context(|| format!("cannot load {}", path.display()))?;
-    let mut cfg = Config::default();
+    let loaded = super::LoadedConfig::from_arg(args.config.as_deref())?;
+    let mut cfg = loaded.config.clone();
     recording.manifest.apply_to(&mut cfg);
     let samples = recording.samples();
-    let model = cfg.load_muscle_model("", "<defaults>", None)?;
+    let model = cfg.load_muscle_model(
+        &loaded.text,
+        &loaded.origin,
+        args.config.as_deref().and_then(|p| p.parent()),
+    )?;
     let mut pipeline = Pipeline::with_model(&cfg, model.clone())?;
     let mut statics = StaticOptimisation::new(&cfg, model.clone())?;
     let geometry = *pipeline.contact_geometry();

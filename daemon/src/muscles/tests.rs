@@ -789,3 +789,34 @@ mod proptests {
         }
     }
 }
+
+#[test]
+fn thelen2003_with_a_model_without_physiology_is_an_error_naming_the_fix() {
+    use crate::config::{Config, MusclePhysiology};
+    use crate::static_opt::{StaticOptError, StaticOptimisation};
+    let v1 = MuscleModel::from_json(&small_model_json(), "v1").unwrap();
+    let mut cfg = Config::default();
+    cfg.solver.muscle_physiology = MusclePhysiology::Thelen2003;
+    let err = StaticOptimisation::new(&cfg, v1.clone()).err().unwrap();
+    assert!(matches!(err, StaticOptError::NoPhysiology), "{err}");
+    // `ideal` is fine with it.
+    assert!(StaticOptimisation::new(&Config::default(), v1).is_ok());
+    // Through the config file: the key, its line and the fix.
+    let dir = std::env::temp_dir().join(format!("genu-flv-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(dir.join("v1.json"), small_model_json()).unwrap();
+    let text = "[subject]\nmass_kg = 70\nmodel = \"v1.json\"\n\n[solver]\nmuscle_physiology = \"thelen2003\"\n";
+    let cfg = Config::from_toml(text, "genu.toml").unwrap();
+    let msg = cfg
+        .load_muscle_model(text, "genu.toml", Some(&dir))
+        .unwrap_err()
+        .to_string();
+    std::fs::remove_dir_all(&dir).unwrap();
+    assert!(
+        msg.contains("genu.toml:6")
+            && msg.contains("solver.muscle_physiology")
+            && msg.contains("genu-muscle-model/2")
+            && msg.contains("\"ideal\""),
+        "{msg}"
+    );
+}

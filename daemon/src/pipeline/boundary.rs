@@ -46,6 +46,12 @@ impl Pipeline {
         if !plate_restarted && !kinematics_restarted {
             return 0;
         }
+        if kinematics_restarted {
+            // No difference may span the old course and the new one.
+            for v in self.joint_velocity.iter_mut() {
+                v.reset();
+            }
+        }
         if plate_restarted {
             self.counters.discontinuities += 1;
             for plate in self.plates.iter_mut() {

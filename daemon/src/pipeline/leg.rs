@@ -38,10 +38,11 @@ const RESERVE_FLAG_ACTIVATION: f64 = 1.0;
 impl Pipeline {
     /// The leg's published load. Adds the solver's bits to `quality`. A leg without poses
     /// gets its vertical force only; a leg without a plate gets moments but no contact force.
+    /// `poses` come with their kinematics sample's time, ns (for the joint velocities).
     pub(super) fn leg_load(
         &mut self,
         leg: Leg,
-        poses: Option<&LegPoses>,
+        poses: Option<(&LegPoses, u64)>,
         loads: &LegLoads,
         quality: &mut u32,
         clock: &mut dyn FrameClock,
@@ -57,11 +58,15 @@ impl Pipeline {
             },
             ..LegLoad::default()
         };
-        let Some(poses) = poses else {
+        let Some((poses, t_pose_ns)) = poses else {
             self.statics.leg_unloaded(leg);
+            self.joint_velocity[i].reset();
             return out;
         };
         let angles = mechanics::joint_angles(leg, poses);
+        // Updated in swing too, so that a heel strike already has a velocity.
+        let q_dot_rad_per_s =
+            self.joint_velocity[i].update(t_pose_ns, &angles.to_array(), self.max_age_ns);
         let knee = mechanics::knee_moments(leg, &poses.shank, load);
         let moments = mechanics::external_coordinate_moments(leg, poses, &angles, load);
         out.kam_nm = knee.kam_nm;
@@ -84,6 +89,7 @@ impl Pipeline {
                 kam_nm: knee.kam_nm,
                 segment_lengths: SegmentLengths::from_poses(poses),
                 emg: self.emg_now,
+                q_dot_rad_per_s,
             };
             self.last_static_inputs[i] = Some(input);
             let started_ns = clock.now_ns();

@@ -20,6 +20,7 @@ mod plates;
 mod steps;
 #[cfg(test)]
 mod tests;
+mod velocity;
 
 use genu_schemas::{
     ForcePlateFrame, KinematicsFrame, KneeLoadFrame, Leg, MAX_PLATES, StepEvent, flags,
@@ -34,11 +35,11 @@ use crate::filter::{BiquadCoefficients, RateEstimate};
 use crate::gait::{StanceDetector, StepAccumulator};
 use crate::kinematics::KinematicsHistory;
 use crate::muscles::{ModelError, MuscleModel};
-use crate::qp::QpError;
-use crate::static_opt::{LegLoadInput, StaticOptimisation};
+use crate::static_opt::{LegLoadInput, StaticOptError, StaticOptimisation};
 use crate::validate::{PlateBounds, PlateLimits, PoseLimits};
 
 use plates::PlateConditioner;
+use velocity::JointVelocity;
 
 /// Time as the shell sees it during one frame. The pipeline reads no clock of its own: live,
 /// genud's clock bounds the solvers and times them; offline and in tests, [`NoClock`].
@@ -90,9 +91,9 @@ pub enum PipelineError {
     /// The muscle model did not load.
     #[error(transparent)]
     Model(#[from] ModelError),
-    /// The static-optimisation problem could not be sized for the model.
+    /// Static optimisation could not be set up for the model and config.
     #[error("static optimisation: {0}")]
-    Qp(#[from] QpError),
+    StaticOpt(#[from] StaticOptError),
     /// The configuration does not fit the model (said in full, with the key).
     #[error("{0}")]
     Config(String),
@@ -202,6 +203,8 @@ pub struct Pipeline {
     faults: FaultCounts,
     statics: StaticOptimisation,
     last_static_inputs: [Option<LegLoadInput>; 2],
+    /// Each leg's q̇ from its poses, for `muscle_physiology = "thelen2003"`.
+    joint_velocity: [JointVelocity; 2],
 }
 
 impl Pipeline {
@@ -248,6 +251,7 @@ impl Pipeline {
             emg_max_age_ns: (cfg.emg.max_age_ms * 1e6) as u64,
             statics: StaticOptimisation::new(cfg, model)?,
             last_static_inputs: [None, None],
+            joint_velocity: [JointVelocity::default(); 2],
             legs_enabled,
             geometry: ContactGeometry::from_config(&cfg.subject.knee),
             ml_ratio: MlRatioModel::preset(cfg.estimators.ml_ratio_preset),
@@ -442,12 +446,9 @@ impl Pipeline {
         let mut any_stale = false;
         // `plate_unassigned` is the frame's, and each leg's that might own the load.
         let mut all_quality = frame_quality | loads.quality;
-        self.emg_now = self
-            .emg
-            .as_ref()
-            .map_or_else(EmgActivations::default, |p| {
-                p.activations_at(input.t_ns, self.emg_max_age_ns)
-            });
+        self.emg_now = self.emg.as_ref().map_or_else(EmgActivations::default, |p| {
+            p.activations_at(input.t_ns, self.emg_max_age_ns)
+        });
         for leg in Leg::BOTH {
             let i = leg.index();
             if !self.legs_enabled[i] {
@@ -469,7 +470,10 @@ impl Pipeline {
                 quality |= flags::PLATE_UNASSIGNED;
             }
             any_stale |= quality & flags::EXCLUDE_FROM_PEAKS != 0;
-            let mut out = self.leg_load(leg, leg_poses[i].as_ref(), &loads, &mut quality, clock);
+            let poses = leg_poses[i]
+                .as_ref()
+                .zip(aligned.as_ref().map(|a| a.sample.t_ns));
+            let mut out = self.leg_load(leg, poses, &loads, &mut quality, clock);
             let step = self.track_stance(leg, input.t_ns, &out, &mut quality, loads.unowned[i]);
             output.steps[i] = output.steps[i].or(step);
             out.stance = u32::from(self.legs[i].detector.in_stance());
