@@ -438,6 +438,12 @@ pub struct PlateSurface {
     pub corners_m: Vec<[f64; 2]>,
 }
 
+/// What to do when `thelen2003` is asked of a model without physiology.
+pub const NO_PHYSIOLOGY_FIX: &str = "\"thelen2003\" needs each muscle's Thelen 2003 parameters and \
+    musculotendon length, which a genu-muscle-model/1 file lacks: re-export the model with \
+    models/export_gait2392.py (genu-muscle-model/2), drop [subject] model for the embedded one, \
+    or set muscle_physiology = \"ideal\"";
+
 /// `[solver]`.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -450,6 +456,23 @@ pub struct SolverConfig {
     pub reserve_strength_nm: f64,
     /// Balance hip rotation too (docs/static-optimisation.md's optional row). Default false.
     pub balance_hip_rotation: bool,
+    /// Each muscle's strength in the QP: `ideal` (F0, the default) or `thelen2003` (F0·fL·fV·cos α
+    /// at the frame's length and lengthening speed, plus its passive force as a known force;
+    /// docs/static-optimisation.md). `thelen2003` needs a `genu-muscle-model/2` file. Fixed at
+    /// start-up.
+    pub muscle_physiology: MusclePhysiology,
+}
+
+/// `[solver] muscle_physiology`: how a muscle's activation becomes force in static optimisation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum MusclePhysiology {
+    /// F = F0·a: an ideal force generator (the default; what genu did before the option).
+    #[default]
+    Ideal,
+    /// F = F0·fL·fV·cos α·a + F0·fPE·cos α, rigid tendon (Thelen 2003, J Biomech Eng 125:70–77),
+    /// as OpenSim's static optimisation does with `use_muscle_physiology`.
+    Thelen2003,
 }
 
 impl Default for SolverConfig {
@@ -458,6 +481,7 @@ impl Default for SolverConfig {
             budget_us: 100.0,
             reserve_strength_nm: 5.0,
             balance_hip_rotation: false,
+            muscle_physiology: MusclePhysiology::Ideal,
         }
     }
 }
@@ -808,6 +832,16 @@ impl Config {
             key: "subject.model".to_string(),
             message: e.to_string(),
         })?;
+        // Without Thelen parameters and lengths the strengths would silently be F0·cos α₀.
+        if self.solver.muscle_physiology == MusclePhysiology::Thelen2003 && !model.has_physiology()
+        {
+            return Err(ConfigError::Invalid {
+                origin: origin.to_string(),
+                line: line_of_key(text, "solver.muscle_physiology"),
+                key: "solver.muscle_physiology".to_string(),
+                message: NO_PHYSIOLOGY_FIX.to_string(),
+            });
+        }
         // An EMG channel mapped to a muscle the model does not have would inform nothing.
         if let Some((label, name)) = self.emg.unknown_muscle(&model) {
             let key = format!("emg.muscles.{label}");
