@@ -83,7 +83,14 @@ pub fn calibrate_and_run(
         converged: false,
     };
     let Some(leg) = cfg.emg.leg.map(Leg::from) else {
-        let analysis = run_observed(cfg, model.clone(), samples, emg, time_origin_s, &mut |_, _| {})?;
+        let analysis = run_observed(
+            cfg,
+            model.clone(),
+            samples,
+            emg,
+            time_origin_s,
+            &mut |_, _| {},
+        )?;
         return Ok((analysis, gains, cfg.clone()));
     };
     let muscles = channel_muscles(cfg, model, leg);
@@ -91,11 +98,18 @@ pub fn calibrate_and_run(
     loop {
         let round = with_gains(cfg, &gains, weight);
         let mut sums = vec![Sums::default(); gains.labels.len()];
-        let analysis = run_observed(&round, model.clone(), samples, emg, time_origin_s, &mut |p, f| {
-            accumulate(p, f, leg, &muscles, &gains.gain, &mut sums)
-        })?;
+        let analysis = run_observed(
+            &round,
+            model.clone(),
+            samples,
+            emg,
+            time_origin_s,
+            &mut |p, f| accumulate(p, f, leg, &muscles, &gains.gain, &mut sums),
+        )?;
         gains.rounds += 1;
-        let moved = refit(&mut gains, &sums, |label| cfg.emg.maximum_v.contains_key(label));
+        let moved = refit(&mut gains, &sums, |label| {
+            cfg.emg.maximum_v.contains_key(label)
+        });
         // With `[emg] weight = 0` the EMG informs nothing: the plain round is the answer, and
         // its fit the gains.
         let informed = weight == cfg.emg.weight;
@@ -108,7 +122,14 @@ pub fn calibrate_and_run(
             if moved == 0.0 || cfg.emg.weight == 0.0 {
                 return Ok((analysis, gains, final_cfg));
             }
-            let analysis = run_observed(&final_cfg, model.clone(), samples, emg, time_origin_s, &mut |_, _| {})?;
+            let analysis = run_observed(
+                &final_cfg,
+                model.clone(),
+                samples,
+                emg,
+                time_origin_s,
+                &mut |_, _| {},
+            )?;
             return Ok((analysis, gains, final_cfg));
         }
         weight = cfg.emg.weight;
@@ -170,7 +191,10 @@ fn accumulate(
     sums: &mut [Sums],
 ) {
     let solver = frame.legs[leg.index()].solver.status;
-    if !matches!(solver, flags::SOLVER_WARM | flags::SOLVER_COLD | flags::SOLVER_CLARABEL) {
+    if !matches!(
+        solver,
+        flags::SOLVER_WARM | flags::SOLVER_COLD | flags::SOLVER_CLARABEL
+    ) {
         return;
     }
     let (emg, a) = (pipeline.emg_now(), pipeline.muscle_activations(leg));

@@ -27,7 +27,10 @@ fn manifest(name: &str, channel: &str) -> PathBuf {
         let absolute = |file: &str| format!("{:?}", common::data(&format!("plug-in-gait/{file}")));
         let line = line
             .replace("\"PiG_Motion3_FF.c3d\"", &absolute("PiG_Motion3_FF.c3d"))
-            .replace("\"PiG_Calibration3_FF.c3d\"", &absolute("PiG_Calibration3_FF.c3d"));
+            .replace(
+                "\"PiG_Calibration3_FF.c3d\"",
+                &absolute("PiG_Calibration3_FF.c3d"),
+            );
         text.push_str(&line);
         text.push('\n');
     }
@@ -60,7 +63,11 @@ fn a_manifests_emg_channel_is_read_calibrated_and_informs_the_solves() {
     let mut plain_cfg = cfg.clone();
     plain_cfg.emg.weight = 0.0;
     let (plain, _) = analysis::analyze_emg(&plain_cfg, model, &recording).unwrap();
-    assert_eq!(informed.frames.len(), plain.frames.len(), "one frame per plate frame");
+    assert_eq!(
+        informed.frames.len(),
+        plain.frames.len(),
+        "one frame per plate frame"
+    );
     let left = Leg::Left.index();
     let solved = |f: &genu_schemas::KneeLoadFrame| f.legs[left].solver.status == flags::SOLVER_WARM;
     let differs = informed
@@ -77,12 +84,19 @@ fn a_manifests_emg_channel_is_read_calibrated_and_informs_the_solves() {
         assert_eq!(a.legs[other].quality & flags::EMG_MISSING, 0);
     }
     // With its channel current from the first sample, no left-leg frame lacks EMG.
-    assert!(informed.frames.iter().all(|f| f.legs[left].quality & flags::EMG_MISSING == 0));
+    assert!(
+        informed
+            .frames
+            .iter()
+            .all(|f| f.legs[left].quality & flags::EMG_MISSING == 0)
+    );
 }
 
 #[test]
 fn a_channel_the_file_lacks_is_named_with_the_channels_it_has() {
-    let e = Recording::load(&manifest("missing", "soleus")).unwrap_err().to_string();
+    let e = Recording::load(&manifest("missing", "soleus"))
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("analog channel \"soleus\""), "{e}");
     assert!(e.contains("it has: Fx1, Fy1, Fz1"), "{e}");
 }

@@ -136,40 +136,70 @@ impl EmgConfig {
         self.muscles.iter().find_map(|(label, names)| {
             names
                 .iter()
-                .find(|n| crate::static_opt::emg_muscles(model, leg.into(), n).next().is_none())
+                .find(|n| {
+                    crate::static_opt::emg_muscles(model, leg.into(), n)
+                        .next()
+                        .is_none()
+                })
                 .map(|n| (label.clone(), n.clone()))
         })
     }
 
     fn validate(&self, bad: &dyn Fn(&str, String) -> ConfigError) -> Result<(), ConfigError> {
         if !(self.weight.is_finite() && (0.0..=100.0).contains(&self.weight)) {
-            return Err(bad("emg.weight", format!("must be 0–100, got {}", self.weight)));
+            return Err(bad(
+                "emg.weight",
+                format!("must be 0–100, got {}", self.weight),
+            ));
         }
         if self.muscles.len() > crate::emg::MAX_EMG_CHANNELS {
             let max = crate::emg::MAX_EMG_CHANNELS;
-            return Err(bad("emg.muscles", format!("at most {max} channels, got {}", self.muscles.len())));
+            return Err(bad(
+                "emg.muscles",
+                format!("at most {max} channels, got {}", self.muscles.len()),
+            ));
         }
         if !self.muscles.is_empty() && self.leg.is_none() {
-            return Err(bad("emg.leg", "name the leg the electrodes are on: \"right\" or \"left\"".into()));
+            return Err(bad(
+                "emg.leg",
+                "name the leg the electrodes are on: \"right\" or \"left\"".into(),
+            ));
         }
         for (label, v) in &self.maximum_v {
             if !self.muscles.contains_key(label) {
-                return Err(bad(&format!("emg.maximum_v.{label}"), "no such channel in [emg.muscles]".into()));
+                return Err(bad(
+                    &format!("emg.maximum_v.{label}"),
+                    "no such channel in [emg.muscles]".into(),
+                ));
             }
             if !(v.is_finite() && *v > 0.0) {
-                return Err(bad(&format!("emg.maximum_v.{label}"), format!("must be > 0, got {v}")));
+                return Err(bad(
+                    &format!("emg.maximum_v.{label}"),
+                    format!("must be > 0, got {v}"),
+                ));
             }
         }
-        for (key, v) in [("emg.high_pass_hz", self.high_pass_hz), ("emg.low_pass_hz", self.low_pass_hz), ("emg.envelope_hz", self.envelope_hz), ("emg.max_age_ms", self.max_age_ms)] {
+        for (key, v) in [
+            ("emg.high_pass_hz", self.high_pass_hz),
+            ("emg.low_pass_hz", self.low_pass_hz),
+            ("emg.envelope_hz", self.envelope_hz),
+            ("emg.max_age_ms", self.max_age_ms),
+        ] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(bad(key, format!("must be > 0, got {v}")));
             }
         }
         if !(self.rate_hz.is_finite() && self.rate_hz >= 0.0) {
-            return Err(bad("emg.rate_hz", format!("must be ≥ 0, got {}", self.rate_hz)));
+            return Err(bad(
+                "emg.rate_hz",
+                format!("must be ≥ 0, got {}", self.rate_hz),
+            ));
         }
         if self.high_pass_hz >= self.low_pass_hz {
-            return Err(bad("emg.high_pass_hz", format!("must be below emg.low_pass_hz ({})", self.low_pass_hz)));
+            return Err(bad(
+                "emg.high_pass_hz",
+                format!("must be below emg.low_pass_hz ({})", self.low_pass_hz),
+            ));
         }
         Ok(())
     }

@@ -220,10 +220,17 @@ mod tests {
         }
         // The mean of |sin| is 2/π; the offset is gone.
         let envelope = p.channels[0].envelope_v;
-        assert!((envelope - 0.5 * 2.0 / std::f64::consts::PI).abs() < 0.01, "{envelope}");
+        assert!(
+            (envelope - 0.5 * 2.0 / std::f64::consts::PI).abs() < 0.01,
+            "{envelope}"
+        );
         let a = p.activations_at(2_000_000_000, 10_000_000);
         assert_eq!(a.valid, 1, "channel 1 was never given");
-        assert!(a.activation[0] > 0.95 && a.activation[0] <= 1.0, "{:?}", a.activation);
+        assert!(
+            a.activation[0] > 0.95 && a.activation[0] <= 1.0,
+            "{:?}",
+            a.activation
+        );
     }
 
     #[test]

@@ -156,9 +156,7 @@ pub fn emg_muscles<'a>(
         .muscles(leg)
         .iter()
         .enumerate()
-        .filter(move |(_, m)| {
-            m.name.strip_suffix(suffix) == Some(name) || m.group.name() == name
-        })
+        .filter(move |(_, m)| m.name.strip_suffix(suffix) == Some(name) || m.group.name() == name)
         .map(|(i, _)| i)
 }
 
@@ -731,9 +729,13 @@ fn envelope(
             let status = w.envelope[side].solve(&w.problem, Start::Warm, should_stop);
             iterations_left -= w.envelope[side].iterations().min(iterations_left);
             solved = status == QpStatus::Optimal;
-            let Some(step) =
-                segment_to_budget(&w.problem, &w.base_linear[..n], &w.last_good[..n], w.envelope[side].x(), budget)
-            else {
+            let Some(step) = segment_to_budget(
+                &w.problem,
+                &w.base_linear[..n],
+                &w.last_good[..n],
+                w.envelope[side].x(),
+                budget,
+            ) else {
                 break;
             };
             // −sign·slope > 0: F_M moves the way this side wants (down for the minimum).
@@ -923,7 +925,9 @@ mod tests {
         let mut cfg = Config::default();
         cfg.emg.weight = weight;
         cfg.emg.leg = Some(crate::config::LegName::Right);
-        cfg.emg.muscles.insert("medgas".into(), vec!["med_gas".into()]);
+        cfg.emg
+            .muscles
+            .insert("medgas".into(), vec!["med_gas".into()]);
         let model = MuscleModel::embedded().unwrap();
         (
             StaticOptimisation::new(&cfg, model).unwrap(),
@@ -952,18 +956,36 @@ mod tests {
         let mut emg = EmgActivations::default();
         emg.activation[0] = (a_plain + 0.3).min(1.0);
         emg.valid = 1;
-        let with = informed.solve_leg(Leg::Right, &LegLoadInput { emg, ..load }, &geometry, &mut || false);
+        let with = informed.solve_leg(
+            Leg::Right,
+            &LegLoadInput { emg, ..load },
+            &geometry,
+            &mut || false,
+        );
         assert_eq!(with.path, SolvePath::Warm);
         assert_eq!(with.emg_channels_used, 1);
         let a = informed.activations(Leg::Right)[i];
-        assert!(a > a_plain + 0.1 && a <= emg.activation[0], "{a_plain} → {a} (target {})", emg.activation[0]);
+        assert!(
+            a > a_plain + 0.1 && a <= emg.activation[0],
+            "{a_plain} → {a} (target {})",
+            emg.activation[0]
+        );
         // The envelope still brackets the published medial force.
         let (lo, hi) = with.envelope_n;
-        assert!(lo <= with.contact.medial_n && with.contact.medial_n <= hi, "{lo} {hi} {:?}", with.contact);
+        assert!(
+            lo <= with.contact.medial_n && with.contact.medial_n <= hi,
+            "{lo} {hi} {:?}",
+            with.contact
+        );
         // Weight 0 reads the EMG but informs nothing.
         let (mut off, _) = emg_setup(0.0);
         assert!(!off.emg_informs(Leg::Right));
-        let zero = off.solve_leg(Leg::Right, &LegLoadInput { emg, ..load }, &geometry, &mut || false);
+        let zero = off.solve_leg(
+            Leg::Right,
+            &LegLoadInput { emg, ..load },
+            &geometry,
+            &mut || false,
+        );
         assert_eq!(zero.contact, base.contact);
     }
 

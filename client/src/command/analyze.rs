@@ -89,12 +89,18 @@ pub fn run(args: AnalyzeArgs) -> anyhow::Result<()> {
 /// The EMG calibration's result on stderr, with the `[emg.maximum_v]` lines genud takes to use
 /// the same normalisation live.
 pub fn print_emg_gains(verb: &str, g: &EmgGains) {
-    let state = if g.converged { "converged" } else { "not converged" };
+    let state = if g.converged {
+        "converged"
+    } else {
+        "not converged"
+    };
     eprintln!(
         "{verb}: EMG gains calibrated on the trial in {} rounds ({state}); for genud's config:",
         g.rounds
     );
-    eprintln!("[emg.maximum_v]   # envelope of full activation, V (activation at the trial's peak)");
+    eprintln!(
+        "[emg.maximum_v]   # envelope of full activation, V (activation at the trial's peak)"
+    );
     for ((label, maximum), gain) in g.maximum_v().zip(&g.gain) {
         eprintln!("{label} = {maximum:.6e}   # {gain:.3}");
     }

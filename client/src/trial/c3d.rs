@@ -1540,7 +1540,11 @@ pub fn parse_c3d(data: &[u8], origin: &str) -> Result<C3dData, ReadError> {
         .enumerate()
         .map(|(c, samples)| AnalogChannel {
             label: layout.analog_labels[c].trim().to_string(),
-            unit: layout.analog_units.get(c).map_or("", |u| u.trim()).to_string(),
+            unit: layout
+                .analog_units
+                .get(c)
+                .map_or("", |u| u.trim())
+                .to_string(),
             samples,
         })
         .collect();

@@ -442,12 +442,9 @@ impl Pipeline {
         let mut any_stale = false;
         // `plate_unassigned` is the frame's, and each leg's that might own the load.
         let mut all_quality = frame_quality | loads.quality;
-        self.emg_now = self
-            .emg
-            .as_ref()
-            .map_or_else(EmgActivations::default, |p| {
-                p.activations_at(input.t_ns, self.emg_max_age_ns)
-            });
+        self.emg_now = self.emg.as_ref().map_or_else(EmgActivations::default, |p| {
+            p.activations_at(input.t_ns, self.emg_max_age_ns)
+        });
         for leg in Leg::BOTH {
             let i = leg.index();
             if !self.legs_enabled[i] {
