@@ -564,6 +564,10 @@ pub struct RadiographArgs {
     /// The PNG's size, px.
     #[arg(long, value_name = "WxH", default_value = "1800x1300", value_parser = genu_client::report::parse_size)]
     pub size: (u32, u32),
+    /// Write the `[subject.knee]` genud and `genu analyze` take (contact offsets from A and B,
+    /// plateau tilt as half the hip–knee–ankle angle) to this TOML fragment.
+    #[arg(long, value_name = "out.toml")]
+    pub subject_knee: Option<PathBuf>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]

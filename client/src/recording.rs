@@ -10,9 +10,9 @@ use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 
-use genu_daemon::config::{Config, LegName, PlateMapping, toml_error_line};
+use genu_daemon::config::{Config, KneeConfig, LegName, PlateMapping, toml_error_line};
 use genu_daemon::emg::{EmgSample, MAX_EMG_CHANNELS};
-use genu_daemon::subject::SubjectSettings;
+use genu_daemon::subject::{SubjectError, SubjectSettings};
 use genu_schemas::{
     ForcePlateFrame, KinematicsFrame, LayoutError, Leg, MAX_PLATES, MarkerFrame, MarkerLayout,
     PlateReading,
@@ -78,6 +78,10 @@ pub enum RecordingError {
         /// Why (said once, in the message).
         error: Box<FunctionalError>,
     },
+    /// The manifest's `[subject.knee]` or `[weights]` fails genud's checks: the config
+    /// file's own message, with the manifest's name and line.
+    #[error(transparent)]
+    Subject(#[from] SubjectError),
     /// The force file has more plates than genu carries.
     #[error("{file}: {count} force plates, genu carries at most {MAX_PLATES}")]
     TooManyPlates {
@@ -173,6 +177,11 @@ pub struct SubjectSection {
     /// Marker diameter, mm (Plug-in Gait; default 14).
     #[serde(default)]
     pub marker_diameter_mm: Option<f64>,
+    /// `[subject.knee]`: the contact-point geometry, keyed as genud's config keys it (a
+    /// radiograph's, from `genu radiograph --subject-knee`); replaces the config's as a whole,
+    /// with the config's defaults for keys not written.
+    #[serde(default)]
+    pub knee: Option<KneeConfig>,
 }
 
 impl SubjectSection {
@@ -375,6 +384,10 @@ pub struct Manifest {
     pub subject: SubjectSection,
     /// Plate-to-foot mapping.
     pub plates: PlatesSection,
+    /// `[weights]`: static-optimisation weights as genud's config keys them; replace the
+    /// config's `[weights]` as a whole, as a subject file's do.
+    #[serde(default)]
+    pub weights: Option<std::collections::BTreeMap<String, f64>>,
     /// The trial's EMG, for EMG-informed static optimisation (docs/static-optimisation.md).
     #[serde(default)]
     pub emg: Option<EmgSection>,
@@ -666,12 +679,14 @@ impl Manifest {
             ));
         }
         m.subject.measurements().check(origin)?;
+        // genud's own checks and messages, not a copy of them.
+        m.subject_settings().validate(text, origin)?;
         Ok(m)
     }
 
-    /// Applies the manifest's subject and plate mapping to a genud configuration, so offline
-    /// analysis runs with the trial's own body weight and plate assignment; and its EMG
-    /// channels' wiring, when it has `[emg]`.
+    /// Applies the manifest's subject (with `[subject.knee]`), plate mapping and `[weights]`
+    /// to a genud configuration, so offline analysis runs with the trial's own body weight,
+    /// knee geometry and plate assignment; and its EMG channels' wiring, when it has `[emg]`.
     pub fn apply_to(&self, cfg: &mut Config) {
         self.subject_settings().apply_to(cfg);
         if let Some(e) = &self.emg {
@@ -681,13 +696,16 @@ impl Manifest {
         }
     }
 
-    /// The trial's subject as a session's subject: its mass, height and plate mapping.
+    /// The trial's subject as a session's subject: its mass, height, plate mapping, and the
+    /// knee geometry and weights when the manifest gives them (`P/subject` carries both).
     pub fn subject_settings(&self) -> SubjectSettings {
         SubjectSettings {
             name: self.subject.name.clone().unwrap_or_default(),
             mass_kg: Some(self.subject.mass_kg),
             height_m: Some(self.subject.height_m),
             plate_mapping: Some(self.plates.mapping.clone()),
+            knee: self.subject.knee.clone(),
+            weights: self.weights.clone(),
             ..SubjectSettings::default()
         }
     }
@@ -1305,4 +1323,99 @@ impl Recording {
 enum Next {
     Plates(usize),
     Markers(usize),
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    const MANIFEST: &str = r#"[trial]
+name = "walk"
+markers = "walk.trc"
+forces = "walk.mot"
+lab = "y_up_opensim"
+marker_set = "opensim-subject01"
+
+[subject]
+mass_kg = 67.0
+height_m = 1.72
+[subject.knee]
+medial_offset_mm = 23
+lateral_offset_mm = 17
+plateau_tilt_deg = -1.5
+
+[plates]
+mapping = ["right", "left"]
+
+[weights]
+hamstrings = 2
+gastrocnemius = 1.5
+"#;
+
+    #[test]
+    fn a_manifests_knee_and_weights_reach_the_config_and_the_subject() {
+        let m = Manifest::from_toml(MANIFEST, "t.toml").unwrap();
+        let mut cfg = Config::default();
+        cfg.weights.insert("soleus".into(), 4.0);
+        m.apply_to(&mut cfg);
+        assert_eq!(cfg.subject.knee.medial_offset_mm, 23.0);
+        assert_eq!(cfg.subject.knee.lateral_offset_mm, 17.0);
+        assert_eq!(cfg.subject.knee.plateau_tilt_deg, -1.5);
+        // `[weights]` replaces the config's as a whole, as a subject file's does.
+        assert_eq!(cfg.weights.len(), 2);
+        assert_eq!(cfg.weights["hamstrings"], 2.0);
+        let s = m.subject_settings();
+        assert_eq!(s.knee, Some(cfg.subject.knee.clone()));
+        assert_eq!(s.weights.as_ref(), Some(&cfg.weights));
+        // And they travel on P/subject: what genud reads back is what the manifest says.
+        let wire = s.to_wire(7, "t.toml").unwrap();
+        let back = SubjectSettings::from_wire(&wire, "P/subject").unwrap();
+        assert_eq!(back, s);
+        // A subject file read from the same manifest says the same (except `[trial]`).
+        let as_subject = SubjectSettings::from_toml(MANIFEST, "t.toml").unwrap();
+        assert_eq!(as_subject.knee, s.knee);
+        assert_eq!(as_subject.weights, s.weights);
+    }
+
+    #[test]
+    fn a_manifest_without_them_leaves_the_config_s() {
+        let text = MANIFEST.replace("[subject.knee]", "[x]");
+        let text = &text[..text.find("[x]").unwrap()];
+        let text = format!("{text}[plates]\nmapping = \"auto\"\n");
+        let m = Manifest::from_toml(&text, "t.toml").unwrap();
+        let mut cfg = Config::default();
+        cfg.subject.knee.medial_offset_mm = 25.0;
+        cfg.weights.insert("soleus".into(), 4.0);
+        m.apply_to(&mut cfg);
+        assert_eq!(cfg.subject.knee.medial_offset_mm, 25.0);
+        assert_eq!(cfg.weights["soleus"], 4.0);
+    }
+
+    #[test]
+    fn a_manifests_knee_out_of_range_is_genuds_message_with_the_manifests_line() {
+        let text = MANIFEST.replace("lateral_offset_mm = 17", "lateral_offset_mm = 0");
+        let err = Manifest::from_toml(&text, "t.toml")
+            .unwrap_err()
+            .to_string();
+        assert_eq!(
+            err,
+            "t.toml:13: invalid value for `subject.knee.lateral_offset_mm`: must be > 0 and ≤ 60, got 0"
+        );
+        let text = MANIFEST.replace("plateau_tilt_deg = -1.5", "plateau_tilt_deg = 25");
+        let err = Manifest::from_toml(&text, "t.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("t.toml:14:") && err.contains("±20°"), "{err}");
+        let text = MANIFEST.replace("hamstrings = 2", "hamstrings = 0");
+        let err = Manifest::from_toml(&text, "t.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("weights.hamstrings"), "{err}");
+        let text = MANIFEST.replace("plateau_tilt_deg", "plateau_tilt");
+        let err = Manifest::from_toml(&text, "t.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("plateau_tilt"), "{err}");
+    }
 }

@@ -480,3 +480,120 @@ fn the_patient_and_the_anatomical_angle_from_f_are_reported() {
         "{stdout}"
     );
 }
+
+/// A trial manifest's head, to which a `[subject.knee]` fragment is appended.
+const MANIFEST_HEAD: &str = r#"[trial]
+name = "walk"
+markers = "walk.trc"
+forces = "walk.mot"
+lab = "y_up_opensim"
+marker_set = "opensim-subject01"
+
+[subject]
+mass_kg = 97.9
+height_m = 1.75
+
+[plates]
+mapping = "auto"
+"#;
+
+#[test]
+fn subject_knee_from_the_example_files_is_their_construction() {
+    use genu_client::radiograph::knee;
+    for (name, _, _, height_m, varus_deg) in PATIENTS {
+        let r = landmarks::read(&repo().join(format!("data/radiograph/{name}.toml"))).unwrap();
+        let k = knee::measure(&r).unwrap();
+        // construct.rs: contact points A and B a quarter of the plateau (0.045 of body
+        // height) either side of G; the files' 0.1 px rounding at 0.15 mm/px is ≤ 0.02 mm.
+        let quarter_mm = 0.045 * height_m * 1e3 / 4.0;
+        for (got, what) in [(k.medial.mm, "medial"), (k.lateral.mm, "lateral")] {
+            assert!(
+                (got - quarter_mm).abs() < 0.05,
+                "{name} {what}: {got} vs {quarter_mm}"
+            );
+        }
+        assert!(
+            (k.varus_deg - varus_deg).abs() < 0.01,
+            "{name}: {}",
+            k.varus_deg
+        );
+        assert!(
+            (k.plateau_tilt_deg - varus_deg / 2.0).abs() < 0.005,
+            "{name}"
+        );
+        let text = knee::to_toml(&r, &k);
+        let cfg = genu_daemon::config::Config::from_toml(&text, "knee.toml").unwrap();
+        assert!((cfg.subject.knee.medial_offset_mm - quarter_mm).abs() < 0.05);
+        assert!((cfg.subject.knee.plateau_tilt_deg - varus_deg / 2.0).abs() < 0.01);
+    }
+}
+
+#[test]
+fn subject_knee_file_is_a_manifests_a_subject_files_and_a_configs_subject_knee() {
+    let dir = std::env::temp_dir().join(format!("genu-subject-knee-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = dir.join("knee.toml");
+    let run = Command::new(env!("CARGO_BIN_EXE_genu"))
+        .args(["radiograph", "--model", "kettelkamp", "--subject-knee"])
+        .arg(&out)
+        .arg(repo().join("data/radiograph/K4R.toml"))
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let text = std::fs::read_to_string(&out).unwrap();
+    let _ = std::fs::remove_dir_all(&dir);
+    assert!(
+        text.contains("K4R.toml") && text.contains("B, the medial contact point"),
+        "{text}"
+    );
+    assert!(
+        text.contains("4.50° valgus") && text.contains("plateau_tilt_deg = -2.25"),
+        "{text}"
+    );
+
+    let cfg = genu_daemon::config::Config::from_toml(&text, "knee.toml").unwrap();
+    let subject = genu_daemon::subject::SubjectSettings::from_toml(&text, "knee.toml").unwrap();
+    assert_eq!(subject.knee.as_ref(), Some(&cfg.subject.knee));
+    // Appended to a manifest, as `cat knee.toml >> TRIAL.toml` would.
+    let manifest = format!("{MANIFEST_HEAD}\n{text}");
+    let m = genu_client::recording::Manifest::from_toml(&manifest, "TRIAL.toml").unwrap();
+    assert_eq!(m.subject.knee.as_ref(), Some(&cfg.subject.knee));
+    let mut applied = genu_daemon::config::Config::default();
+    m.apply_to(&mut applied);
+    assert_eq!(applied.subject.knee, cfg.subject.knee);
+    applied.validate("", "TRIAL.toml").unwrap();
+}
+
+#[test]
+fn subject_knee_from_a_contact_point_beyond_the_bounds_is_one_line_naming_it() {
+    // B moved 70 mm medial of G (about 470 px at 0.15 mm/px): beyond the config's 60 mm.
+    let text = example("neutral.toml");
+    let b = text.lines().find(|l| l.starts_with("B = ")).unwrap();
+    let g = text.lines().find(|l| l.starts_with("G = ")).unwrap();
+    let g_xy: Vec<f64> = g[5..g.len() - 1]
+        .split(", ")
+        .map(|v| v.parse().unwrap())
+        .collect();
+    let moved = format!("B = [{:.1}, {:.1}]", g_xy[0] + 70.0 / 0.15, g_xy[1]);
+    let text = text.replace(b, &moved);
+    let dir = std::env::temp_dir().join(format!("genu-subject-knee-bad-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = dir.join("knee.toml");
+    let run = run_on(
+        &text,
+        "far.toml",
+        &["--subject-knee", out.to_str().unwrap()],
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+    assert!(!run.status.success());
+    let err = String::from_utf8_lossy(&run.stderr);
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(
+        err.contains("landmarks.B") && err.contains("(0, 60] mm"),
+        "{err}"
+    );
+}

@@ -808,8 +808,22 @@ impl Config {
             key: "subject.model".to_string(),
             message: e.to_string(),
         })?;
+        self.check_names(&model, text, origin)?;
+        Ok(model)
+    }
+
+    /// Checks that every `[emg.muscles]` target and `[weights]` name is a muscle or group of
+    /// `model`. Separate from loading so settings applied later (a trial manifest's
+    /// `[weights]`) are checked against the model already loaded; `text` and `origin` are
+    /// their source, for the error's line.
+    pub fn check_names(
+        &self,
+        model: &MuscleModel,
+        text: &str,
+        origin: &str,
+    ) -> Result<(), ConfigError> {
         // An EMG channel mapped to a muscle the model does not have would inform nothing.
-        if let Some((label, name)) = self.emg.unknown_muscle(&model) {
+        if let Some((label, name)) = self.emg.unknown_muscle(model) {
             let key = format!("emg.muscles.{label}");
             return Err(ConfigError::Invalid {
                 origin: origin.to_string(),
@@ -838,7 +852,7 @@ impl Config {
                 });
             }
         }
-        Ok(model)
+        Ok(())
     }
 
     /// Legs to compute, in wire order.

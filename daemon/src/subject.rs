@@ -315,6 +315,18 @@ impl SubjectSettings {
         })
     }
 
+    /// Checks what is given as genud checks its own configuration: applied over the default
+    /// configuration and validated there, so a trial manifest's `[subject.knee]` or
+    /// `[weights]` is refused with the config file's own message and line (`text` is the
+    /// source, to find the line). Weight names are checked against the muscle model only
+    /// where the model is loaded (genud, `genu analyze`).
+    pub fn validate(&self, text: &str, origin: &str) -> Result<(), SubjectError> {
+        let mut cfg = Config::default();
+        self.apply_to(&mut cfg);
+        cfg.validate(text, origin)?;
+        Ok(())
+    }
+
     /// Sets what is given in `cfg`.
     pub fn apply_to(&self, cfg: &mut Config) {
         if let Some(m) = self.mass_kg {
@@ -442,6 +454,33 @@ hamstrings = 2.5
         );
         wire.given = 1 << 20;
         assert!(config_for(&Config::default(), &wire).is_err());
+    }
+
+    #[test]
+    fn a_subject_knee_out_of_range_gets_the_config_files_message_and_line() {
+        let text = "[subject]\nmass_kg = 70\n[subject.knee]\nmedial_offset_mm = 75\n";
+        let settings = SubjectSettings::from_toml(text, "s.toml").unwrap();
+        let err = settings.validate(text, "s.toml").unwrap_err().to_string();
+        let mut cfg = Config::default();
+        settings.apply_to(&mut cfg);
+        assert_eq!(err, cfg.validate(text, "s.toml").unwrap_err().to_string());
+        assert!(
+            err.starts_with("s.toml:4:") && err.contains("subject.knee.medial_offset_mm"),
+            "{err}"
+        );
+        let text = "[weights]\nhamstrings = -1\n";
+        let settings = SubjectSettings::from_toml(text, "s.toml").unwrap();
+        let err = settings.validate(text, "s.toml").unwrap_err().to_string();
+        assert!(
+            err.contains("s.toml:2:") && err.contains("weights.hamstrings"),
+            "{err}"
+        );
+        assert!(
+            SubjectSettings::from_toml(FILE, "s.toml")
+                .unwrap()
+                .validate(FILE, "s")
+                .is_ok()
+        );
     }
 
     #[test]

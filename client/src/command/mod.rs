@@ -58,3 +58,15 @@ impl LoadedConfig {
         )?)
     }
 }
+
+/// Checks the trial manifest's `[weights]` (and `[emg]` muscles), applied over the config,
+/// against the muscle model loaded from the config: a misspelt name would weigh nothing.
+pub fn check_manifest_names(
+    cfg: &genu_daemon::config::Config,
+    model: &genu_daemon::muscles::MuscleModel,
+    manifest: &std::path::Path,
+) -> anyhow::Result<()> {
+    // The text only finds the key's line; a manifest just loaded is readable.
+    let text = std::fs::read_to_string(manifest).unwrap_or_default();
+    Ok(cfg.check_names(model, &text, &manifest.display().to_string())?)
+}

@@ -10,6 +10,20 @@ use crate::cli::{RadiographArgs, RadiographModelArg};
 
 pub fn run(a: RadiographArgs) -> anyhow::Result<()> {
     let r = radiograph::landmarks::read(&a.landmarks)?;
+    // Written before the models run: a file marked only for the knee (no Kettelkamp or Minns
+    // landmarks) still gives its geometry, and the models' report follows as usual.
+    if let Some(out) = &a.subject_knee {
+        let knee = radiograph::knee::measure(&r)?;
+        std::fs::write(out, radiograph::knee::to_toml(&r, &knee))
+            .with_context(|| format!("cannot write {}", out.display()))?;
+        eprintln!(
+            "subject knee: medial {:.1} mm, lateral {:.1} mm, plateau tilt {:+.2}° -> {}",
+            knee.medial.mm,
+            knee.lateral.mm,
+            knee.plateau_tilt_deg,
+            out.display()
+        );
+    }
     let models: Vec<Model> = match a.model {
         RadiographModelArg::Maquet => vec![Model::Maquet],
         RadiographModelArg::Kettelkamp => vec![Model::Kettelkamp],

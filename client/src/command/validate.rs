@@ -22,6 +22,7 @@ pub fn run(args: ValidateArgs) -> anyhow::Result<()> {
     let legs: Vec<Leg> = cfg.legs().collect();
     let recording = Recording::load_for(&args.trial, args.data_dir.as_deref(), &legs)?;
     recording.manifest.apply_to(&mut cfg);
+    super::check_manifest_names(&cfg, &model, &args.trial)?;
     for note in &recording.notes {
         eprintln!("validate: {note}");
     }

@@ -5,6 +5,7 @@
 //! - [`landmarks`]: the landmark file and its checks;
 //! - [`models`]: the three models' free bodies and their equilibrium;
 //! - [`outcome`]: one run's models and stances, what could not run and the warnings;
+//! - [`knee`]: the `[subject.knee]` genud takes (contact offsets, plateau tilt), measured;
 //! - [`construct`]: legs built from body proportions, for tests and the example files;
 //! - [`plot`]: the frontal free-body diagram as a PNG, with [`labels`] placing its text;
 //! - [`plane`]: the 2-D statics underneath.
@@ -13,6 +14,7 @@
 //! shell that reads, prints and writes.
 
 pub mod construct;
+pub mod knee;
 pub mod labels;
 pub mod landmarks;
 pub mod models;
