@@ -974,6 +974,25 @@ mod tests {
     use super::*;
 
     #[test]
+    fn weights_applied_after_the_model_is_loaded_are_checked_against_it() {
+        // A trial manifest's [weights] replace the config's after genu analyze has loaded
+        // the model: a misspelt group must still be an error, naming the manifest's line.
+        let cfg = Config::default();
+        let model = cfg.load_muscle_model("", "<defaults>", None).unwrap();
+        let mut later = cfg.clone();
+        later.weights.insert("hamstring".into(), 2.0);
+        let text = "[subject]\nmass_kg = 70\n[weights]\nhamstring = 2\n";
+        let err = later.check_names(&model, text, "TRIAL.toml").unwrap_err();
+        let err = err.to_string();
+        assert!(
+            err.starts_with("TRIAL.toml:4:") && err.contains("weights.hamstring"),
+            "{err}"
+        );
+        later.weights = [("hamstrings".to_string(), 2.0)].into();
+        later.check_names(&model, text, "TRIAL.toml").unwrap();
+    }
+
+    #[test]
     fn empty_config_is_all_defaults() {
         let cfg = Config::from_toml("", "<t>").unwrap();
         assert_eq!(cfg, Config::default());
