@@ -842,8 +842,22 @@ impl Config {
                 message: NO_PHYSIOLOGY_FIX.to_string(),
             });
         }
+        self.check_names(&model, text, origin)?;
+        Ok(model)
+    }
+
+    /// Checks that every `[emg.muscles]` target and `[weights]` name is a muscle or group of
+    /// `model`. Separate from loading so settings applied later (a trial manifest's
+    /// `[weights]`) are checked against the model already loaded; `text` and `origin` are
+    /// their source, for the error's line.
+    pub fn check_names(
+        &self,
+        model: &MuscleModel,
+        text: &str,
+        origin: &str,
+    ) -> Result<(), ConfigError> {
         // An EMG channel mapped to a muscle the model does not have would inform nothing.
-        if let Some((label, name)) = self.emg.unknown_muscle(&model) {
+        if let Some((label, name)) = self.emg.unknown_muscle(model) {
             let key = format!("emg.muscles.{label}");
             return Err(ConfigError::Invalid {
                 origin: origin.to_string(),
@@ -872,7 +886,7 @@ impl Config {
                 });
             }
         }
-        Ok(model)
+        Ok(())
     }
 
     /// Legs to compute, in wire order.
@@ -992,6 +1006,25 @@ pub fn line_of_key(text: &str, dotted: &str) -> usize {
 mod tests {
     #![allow(clippy::unwrap_used)]
     use super::*;
+
+    #[test]
+    fn weights_applied_after_the_model_is_loaded_are_checked_against_it() {
+        // A trial manifest's [weights] replace the config's after genu analyze has loaded
+        // the model: a misspelt group must still be an error, naming the manifest's line.
+        let cfg = Config::default();
+        let model = cfg.load_muscle_model("", "<defaults>", None).unwrap();
+        let mut later = cfg.clone();
+        later.weights.insert("hamstring".into(), 2.0);
+        let text = "[subject]\nmass_kg = 70\n[weights]\nhamstring = 2\n";
+        let err = later.check_names(&model, text, "TRIAL.toml").unwrap_err();
+        let err = err.to_string();
+        assert!(
+            err.starts_with("TRIAL.toml:4:") && err.contains("weights.hamstring"),
+            "{err}"
+        );
+        later.weights = [("hamstrings".to_string(), 2.0)].into();
+        later.check_names(&model, text, "TRIAL.toml").unwrap();
+    }
 
     #[test]
     fn empty_config_is_all_defaults() {

@@ -82,6 +82,7 @@ impl OfflineTrial {
         let legs: Vec<genu_schemas::Leg> = cfg.legs().collect();
         let recording = genu_client::recording::Recording::load_for(trial, data_dir, &legs)?;
         recording.manifest.apply_to(&mut cfg);
+        check_manifest_names(&cfg, &model, trial)?;
         for note in &recording.notes {
             eprintln!("{verb}: {note}");
         }
@@ -101,4 +102,16 @@ impl OfflineTrial {
         }
         Ok(analysis)
     }
+}
+
+/// Checks the trial manifest's `[weights]` (and `[emg]` muscles), applied over the config,
+/// against the muscle model loaded from the config: a misspelt name would weigh nothing.
+pub fn check_manifest_names(
+    cfg: &genu_daemon::config::Config,
+    model: &genu_daemon::muscles::MuscleModel,
+    manifest: &std::path::Path,
+) -> anyhow::Result<()> {
+    // The text only finds the key's line; a manifest just loaded is readable.
+    let text = std::fs::read_to_string(manifest).unwrap_or_default();
+    Ok(cfg.check_names(model, &text, &manifest.display().to_string())?)
 }
