@@ -679,6 +679,17 @@ impl Manifest {
             ));
         }
         m.subject.measurements().check(origin)?;
+        if let Some(e) = &m.emg
+            && e.muscles.len() > MAX_EMG_CHANNELS
+        {
+            return Err(bad(
+                "emg.muscles",
+                format!(
+                    "{} channels; genu carries at most {MAX_EMG_CHANNELS}",
+                    e.muscles.len()
+                ),
+            ));
+        }
         // genud's own checks and messages, not a copy of them.
         m.subject_settings().validate(text, origin)?;
         Ok(m)
@@ -1352,6 +1363,27 @@ mapping = ["right", "left"]
 hamstrings = 2
 gastrocnemius = 1.5
 "#;
+
+    #[test]
+    fn a_manifests_emg_wiring_reaches_the_config_and_too_many_channels_are_refused() {
+        let emg = "\n[emg]\nleg = \"left\"\n[emg.muscles]\ngmed = [\"gluteus_medius\"]\n";
+        let m = Manifest::from_toml(&format!("{MANIFEST}{emg}"), "t.toml").unwrap();
+        let mut cfg = Config::default();
+        m.apply_to(&mut cfg);
+        assert_eq!(cfg.emg.leg, Some(LegName::Left));
+        assert_eq!(cfg.emg.muscles["gmed"], vec!["gluteus_medius".to_string()]);
+        let many: String = (0..=MAX_EMG_CHANNELS)
+            .map(|k| format!("ch{k} = [\"soleus\"]\n"))
+            .collect();
+        let text = format!("{MANIFEST}\n[emg]\nleg = \"left\"\n[emg.muscles]\n{many}");
+        let e = Manifest::from_toml(&text, "t.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("`emg.muscles`: 17 channels; genu carries at most 16"),
+            "{e}"
+        );
+    }
 
     #[test]
     fn a_manifests_knee_and_weights_reach_the_config_and_the_subject() {

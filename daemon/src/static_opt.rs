@@ -20,7 +20,7 @@ use genu_schemas::{Leg, flags};
 
 use crate::config::{Config, MusclePhysiology, MuscleScalingSource, NO_PHYSIOLOGY_FIX};
 use crate::contact::{ContactForces, ContactGeometry, split_point_contact};
-use crate::emg::EmgActivations;
+use crate::emg::{EmgActivations, MAX_EMG_CHANNELS};
 use crate::muscles::{
     KNEE, LegMuscles, MAX_MUSCLES_PER_LEG, MuscleGroup, MuscleModel, MuscleOutputs, QuadricepsLine,
     Scaling, SegmentLengths,
@@ -205,7 +205,8 @@ impl EmgTracking {
         let e = &cfg.emg;
         let leg: Leg = e.leg.filter(|_| e.enabled() && e.weight > 0.0)?.into();
         let mut channel_of = [NO_CHANNEL; MAX_MUSCLES_PER_LEG];
-        for (k, names) in e.muscles.values().enumerate() {
+        // Channels past what an `EmgSample` carries never have an estimate.
+        for (k, names) in e.muscles.values().enumerate().take(MAX_EMG_CHANNELS) {
             for name in names {
                 for i in emg_muscles(model, leg, name) {
                     channel_of[i] = k as u8;
