@@ -67,19 +67,16 @@ pub(crate) fn run_observed(
     let mut pipeline = Pipeline::with_model(cfg, model)?;
     let mut frames = Vec::new();
     let mut steps = Vec::new();
-    let mut emg = emg.iter().peekable();
-    for s in samples {
-        match s {
-            TrialSample::Plates(f) => {
-                while let Some(e) = emg.next_if(|e| e.t_ns <= f.t_ns) {
-                    pipeline.push_emg(e);
-                }
+    for input in in_order(samples, emg) {
+        match input {
+            Input::Emg(e) => pipeline.push_emg(e),
+            Input::Trial(TrialSample::Plates(f)) => {
                 let out = pipeline.process_plates(f);
                 observe(&pipeline, &out.frame);
                 frames.push(out.frame);
                 steps.extend(out.steps.iter().flatten().copied());
             }
-            TrialSample::Kinematics(f) => pipeline.push_kinematics(f),
+            Input::Trial(TrialSample::Kinematics(f)) => pipeline.push_kinematics(f),
         }
     }
     Ok(Analysis {
@@ -112,25 +109,68 @@ pub fn analyze_emg(
     model: MuscleModel,
     recording: &Recording,
 ) -> Result<(Analysis, Option<EmgGains>), PipelineError> {
+    let samples = recording.samples();
+    let Some((cfg, emg)) = emg_ready(cfg, &model, recording)? else {
+        let analysis = run(cfg, model, &samples, recording.time_origin_s)?;
+        return Ok((analysis, None));
+    };
+    let (analysis, gains, _) =
+        emg_gains::calibrate_and_run(&cfg, &model, &samples, &emg, recording.time_origin_s)?;
+    Ok((analysis, Some(gains)))
+}
+
+/// The recording's EMG samples and `cfg` set for them (the EMG's own rate), when the
+/// recording has EMG and `[emg]` maps channels; `None` otherwise. A mapped name the model
+/// does not know is an error.
+pub fn emg_ready(
+    cfg: &Config,
+    model: &MuscleModel,
+    recording: &Recording,
+) -> Result<Option<(Config, Vec<EmgSample>)>, PipelineError> {
     let emg = recording.emg_samples();
     if emg.is_empty() || !cfg.emg.enabled() {
-        let analysis = run(cfg, model, &recording.samples(), recording.time_origin_s)?;
-        return Ok((analysis, None));
+        return Ok(None);
     }
     let mut cfg = cfg.clone();
     if let Some(e) = &recording.emg {
         cfg.emg.rate_hz = e.rate_hz;
     }
-    if let Some((label, name)) = cfg.emg.unknown_muscle(&model) {
+    if let Some((label, name)) = cfg.emg.unknown_muscle(model) {
         return Err(PipelineError::Config(format!(
             "`[emg.muscles]` {label}: {name:?} is no muscle (without its _r/_l suffix) or \
              muscle group of the model"
         )));
     }
-    let samples = recording.samples();
-    let (analysis, gains, _) =
-        emg_gains::calibrate_and_run(&cfg, &model, &samples, &emg, recording.time_origin_s)?;
-    Ok((analysis, Some(gains)))
+    Ok(Some((cfg, emg)))
+}
+
+/// One input of a recording, in the order the pipeline takes them.
+#[derive(Debug, Clone, Copy)]
+pub enum Input<'a> {
+    /// A plate or kinematics frame.
+    Trial(&'a TrialSample),
+    /// An EMG sample.
+    Emg(&'a EmgSample),
+}
+
+/// `samples` with `emg` (both time-ordered) merged: each EMG sample before the plate frame
+/// of its instant, as a live amplifier's sample arrives with the plates'.
+pub fn in_order<'a>(
+    samples: &'a [TrialSample],
+    emg: &'a [EmgSample],
+) -> impl Iterator<Item = Input<'a>> + 'a {
+    let (mut i, mut k) = (0usize, 0usize);
+    std::iter::from_fn(move || {
+        let next = samples.get(i)?;
+        if let (TrialSample::Plates(f), Some(e)) = (next, emg.get(k))
+            && e.t_ns <= f.t_ns
+        {
+            k += 1;
+            return Some(Input::Emg(e));
+        }
+        i += 1;
+        Some(Input::Trial(next))
+    })
 }
 
 impl Analysis {

@@ -163,7 +163,7 @@ pub struct BenchIpcSubscriberArgs {
 
 #[derive(Debug, Args)]
 pub struct BenchQpArgs {
-    /// One JSON object: trial, frames, warm_median_us, warm_p99_us, warm_mean_iterations,
+    /// One JSON object: trial, emg_channels, frames, warm_median_us, warm_p99_us, warm_mean_iterations,
     /// cold_median_us, cold_p99_us, clarabel_median_us, clarabel_p99_us,
     /// clarabel_fresh_median_us, clarabel_fresh_p99_us, clarabel_over_warm_median,
     /// static_opt_leg_median_us, static_opt_leg_p99_us, envelope_approximate_fraction,
@@ -184,6 +184,9 @@ pub struct BenchQpArgs {
     /// Trial manifest (default: the bundled data/vicon-walking/trial.toml).
     #[arg(long, value_name = "TRIAL.toml")]
     pub trial: Option<PathBuf>,
+    /// Read the trial manifest's data files from DIR instead of beside it.
+    #[arg(long, value_name = "DIR")]
+    pub data_dir: Option<PathBuf>,
     /// genud configuration to bench with (e.g. `[solver] muscle_physiology`); the trial's
     /// subject and plate mapping apply on top. Default: the defaults.
     #[arg(long, value_name = "FILE")]

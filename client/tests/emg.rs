@@ -100,3 +100,27 @@ fn a_channel_the_file_lacks_is_named_with_the_channels_it_has() {
     assert!(e.contains("analog channel \"soleus\""), "{e}");
     assert!(e.contains("it has: Fx1, Fy1, Fz1"), "{e}");
 }
+
+#[test]
+fn bench_qp_solves_a_trial_with_emg_emg_informed() {
+    let manifest = manifest("bench", "EMG1");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_genu"))
+        .args(["bench", "qp", "--json", "--trial"])
+        .arg(&manifest)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let json: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(json["emg_channels"], 1);
+    assert!(json["frames"].as_u64().unwrap() > 300, "{json}");
+    assert_eq!(json["warm_failures"], 0, "{json}");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("EMG-informed (EMG channels: 1)"),
+        "{stderr}"
+    );
+}

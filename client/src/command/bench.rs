@@ -18,6 +18,8 @@ use std::time::Instant;
 
 use anyhow::Context;
 
+use genu_client::analysis::{self, Input};
+use genu_client::emg_gains;
 use genu_client::recording::Recording;
 use genu_client::replay::TrialSample;
 use genu_daemon::pipeline::Pipeline;
@@ -60,8 +62,8 @@ fn trial_path(arg: &Option<PathBuf>) -> anyhow::Result<PathBuf> {
 
 pub fn run(args: BenchQpArgs) -> anyhow::Result<()> {
     let path = trial_path(&args.trial)?;
-    let recording =
-        Recording::load(&path).with_context(|| format!("cannot load {}", path.display()))?;
+    let recording = Recording::load_from(&path, args.data_dir.as_deref())
+        .with_context(|| format!("cannot load {}", path.display()))?;
     let loaded = super::LoadedConfig::from_arg(args.config.as_deref())?;
     let mut cfg = loaded.config.clone();
     recording.manifest.apply_to(&mut cfg);
@@ -71,6 +73,18 @@ pub fn run(args: BenchQpArgs) -> anyhow::Result<()> {
         &loaded.origin,
         args.config.as_deref().and_then(|p| p.parent()),
     )?;
+    // With the trial's EMG, the solves are EMG-informed, with the gains calibrated on it.
+    let mut emg = Vec::new();
+    if let Some((emg_cfg, samples_emg)) = analysis::emg_ready(&cfg, &model, &recording)? {
+        let origin = recording.time_origin_s;
+        let (_, gains, calibrated) =
+            emg_gains::calibrate_and_run(&emg_cfg, &model, &samples, &samples_emg, origin)?;
+        eprintln!(
+            "bench qp: EMG-informed (EMG channels: {})",
+            gains.labels.len()
+        );
+        (cfg, emg) = (calibrated, samples_emg);
+    }
     let mut pipeline = Pipeline::with_model(&cfg, model.clone())?;
     let mut statics = StaticOptimisation::new(&cfg, model.clone())?;
     let geometry = *pipeline.contact_geometry();
@@ -87,10 +101,11 @@ pub fn run(args: BenchQpArgs) -> anyhow::Result<()> {
     let mut failures = 0u64;
     let mut envelope_approximate = 0u64;
     let never = &mut || false;
-    for s in &samples {
-        match s {
-            TrialSample::Kinematics(k) => pipeline.push_kinematics(k),
-            TrialSample::Plates(f) => {
+    for input in analysis::in_order(&samples, &emg) {
+        match input {
+            Input::Emg(e) => pipeline.push_emg(e),
+            Input::Trial(TrialSample::Kinematics(k)) => pipeline.push_kinematics(k),
+            Input::Trial(TrialSample::Plates(f)) => {
                 pipeline.process_plates(f);
                 for leg in Leg::BOTH {
                     let i = leg.index();
@@ -149,10 +164,11 @@ pub fn run(args: BenchQpArgs) -> anyhow::Result<()> {
     for pass in 0..FRAME_PASSES {
         let mut pipeline = Pipeline::with_model(&cfg, model.clone())?;
         let mut k = 0;
-        for s in &samples {
-            match s {
-                TrialSample::Kinematics(f) => pipeline.push_kinematics(f),
-                TrialSample::Plates(f) => {
+        for input in analysis::in_order(&samples, &emg) {
+            match input {
+                Input::Emg(e) => pipeline.push_emg(e),
+                Input::Trial(TrialSample::Kinematics(f)) => pipeline.push_kinematics(f),
+                Input::Trial(TrialSample::Plates(f)) => {
                     match pace {
                         Some(idle) if args.pace_spin => spin_for(idle),
                         Some(idle) => std::thread::sleep(idle),
@@ -184,6 +200,7 @@ pub fn run(args: BenchQpArgs) -> anyhow::Result<()> {
     let approximate_fraction = envelope_approximate as f64 / t_leg.len().max(1) as f64;
     let report = serde_json::json!({
         "trial": recording.manifest.trial.name,
+        "emg_channels": if emg.is_empty() { 0 } else { cfg.emg.muscles.len() },
         "frames": frames,
         "warm_median_us": w.median_us,
         "warm_p99_us": w.p99_us,
