@@ -20,7 +20,7 @@ use genu_daemon::pipeline::{Pipeline, PipelineError};
 use genu_daemon::static_opt::emg_muscles;
 use genu_schemas::{KneeLoadFrame, Leg, flags};
 
-use crate::analysis::{Analysis, run_observed};
+use crate::analysis::{Analysis, run_observed, run_with_emg};
 use crate::replay::TrialSample;
 
 /// Alternations at most; they stop earlier once no gain moves by more than
@@ -83,14 +83,7 @@ pub fn calibrate_and_run(
         converged: false,
     };
     let Some(leg) = cfg.emg.leg.map(Leg::from) else {
-        let analysis = run_observed(
-            cfg,
-            model.clone(),
-            samples,
-            emg,
-            time_origin_s,
-            &mut |_, _| {},
-        )?;
+        let analysis = run_with_emg(cfg, model.clone(), samples, emg, time_origin_s)?;
         return Ok((analysis, gains, cfg.clone()));
     };
     let muscles = channel_muscles(cfg, model, leg);
@@ -122,14 +115,7 @@ pub fn calibrate_and_run(
             if moved == 0.0 || cfg.emg.weight == 0.0 {
                 return Ok((analysis, gains, final_cfg));
             }
-            let analysis = run_observed(
-                &final_cfg,
-                model.clone(),
-                samples,
-                emg,
-                time_origin_s,
-                &mut |_, _| {},
-            )?;
+            let analysis = run_with_emg(&final_cfg, model.clone(), samples, emg, time_origin_s)?;
             return Ok((analysis, gains, final_cfg));
         }
         weight = cfg.emg.weight;

@@ -90,13 +90,7 @@ fn draw_panel(
 ) -> Result<(), String> {
     let (t0, t1) = time_span(validation);
     let visible = |t: f64| (t0..=t1).contains(&t);
-    let genu: Vec<(f64, f64)> = curves
-        .t_s
-        .iter()
-        .zip(&curves.loads)
-        .filter(|(t, _)| visible(**t))
-        .map(|(t, l)| (*t, Estimator::PointContact.force_n(l, compartment)))
-        .collect();
+    let genu = estimator_series(curves, Estimator::PointContact, compartment, (t0, t1));
     let truth: Vec<(f64, f64)> = reference
         .iter()
         .filter(|s| visible(s.t_s))
@@ -145,13 +139,12 @@ fn draw_panel(
             });
     }
     if compartment != Compartment::Total {
-        let external: Vec<(f64, f64)> = curves
-            .t_s
-            .iter()
-            .zip(&curves.loads)
-            .filter(|(t, _)| visible(**t))
-            .map(|(t, l)| (*t, Estimator::PointContactExternal.force_n(l, compartment)))
-            .collect();
+        let external = estimator_series(
+            curves,
+            Estimator::PointContactExternal,
+            compartment,
+            (t0, t1),
+        );
         chart
             .draw_series(LineSeries::new(external, EXTERNAL_COLOUR.stroke_width(1)))
             .map_err(draw_err)?
@@ -181,6 +174,22 @@ fn draw_panel(
         .position(SeriesLabelPosition::UpperRight)
         .draw()
         .map_err(draw_err)
+}
+
+/// `estimator`'s force in `compartment` at the frames within `span` (s), as (t, N) points.
+fn estimator_series(
+    curves: &LegCurves,
+    estimator: Estimator,
+    compartment: Compartment,
+    (t0, t1): (f64, f64),
+) -> Vec<(f64, f64)> {
+    curves
+        .t_s
+        .iter()
+        .zip(&curves.loads)
+        .filter(|(t, _)| (t0..=t1).contains(*t))
+        .map(|(t, l)| (*t, estimator.force_n(l, compartment)))
+        .collect()
 }
 
 /// The envelope as one polygon: along its top, back along its bottom.

@@ -30,7 +30,7 @@ use crate::assign::PlateAssigner;
 use crate::config::Config;
 use crate::contact::{ContactGeometry, MlRatioModel};
 use crate::course::{CourseLimits, StreamCourse};
-use crate::emg::{EmgActivations, EmgProcessor, EmgSample, MAX_EMG_CHANNELS};
+use crate::emg::{EmgActivations, EmgProcessor, EmgSample};
 use crate::filter::{BiquadCoefficients, RateEstimate};
 use crate::gait::{StanceDetector, StepAccumulator};
 use crate::kinematics::KinematicsHistory;
@@ -385,11 +385,6 @@ impl Pipeline {
     /// `leg`'s muscle activations in the last plate frame that solved it (model order).
     pub fn muscle_activations(&self, leg: Leg) -> &[f64] {
         self.statics.activations(leg)
-    }
-
-    /// Each EMG channel's envelope peak so far, V; `None` without `[emg]` channels.
-    pub fn emg_peaks_v(&self) -> Option<[f64; MAX_EMG_CHANNELS]> {
-        self.emg.as_ref().map(EmgProcessor::peaks_v)
     }
 
     /// Processes one plate frame into exactly one knee-load frame, with no time limit
