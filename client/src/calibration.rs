@@ -14,6 +14,7 @@
 //! Plug-in Gait / CGM1 marker sets, which rebuild their joint centres in every frame from a
 //! few markers instead of tracking clusters, are the child module [`plug_in_gait`]; both
 //! build their segment frames with the same functions here. [`Calibration`] holds either.
+//! The child module [`alignment`] measures the standing knee's frontal alignment from them.
 //!
 //! Assumes marker positions in metres in genu's Z-up lab frame, missing markers as NaN.
 //! Pure: no I/O.
@@ -24,7 +25,10 @@ use genu_schemas::{KinematicsFrame, Leg, SEGMENT_COUNT, Segment};
 
 use genu_daemon::mechanics::Pose;
 
+mod alignment;
 mod plug_in_gait;
+
+pub use alignment::{KneeAlignment, static_alignment};
 
 use plug_in_gait::PigCalibration;
 pub use plug_in_gait::{PigLegMarkers, PigMarkerSet, PigMeasurements};
@@ -661,6 +665,18 @@ impl Calibration {
             put(foot_seg, foot_pose);
         }
         out
+    }
+
+    /// The distance between a leg's knee landmarks (the epicondyle markers' centres, or the
+    /// functional landmarks standing in for them), m; `None` for Plug-in Gait, whose knee
+    /// width is a measurement given to it, and for a leg left uncalibrated.
+    pub fn knee_landmark_width_m(&self, leg: Leg) -> Option<f64> {
+        match &self.model {
+            Model::Cast { legs, .. } => legs[leg.index()]
+                .as_ref()
+                .map(|c| (c.shank_knee_lat - c.shank_knee_med).norm()),
+            Model::PlugInGait(_) => None,
+        }
     }
 
     /// Segments this calibration can produce, as a valid mask.

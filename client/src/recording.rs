@@ -19,8 +19,8 @@ use genu_schemas::{
 };
 
 use crate::calibration::{
-    Calibration, CalibrationError, LegMarkers, MarkerSet, PigLegMarkers, PigMarkerSet,
-    PigMeasurements,
+    Calibration, CalibrationError, KneeAlignment, LegMarkers, MarkerSet, PigLegMarkers,
+    PigMarkerSet, PigMeasurements,
 };
 use crate::functional::{self, CalibrationMode, FunctionalError};
 use crate::replay::{ReplayItem, TrialSample};
@@ -737,6 +737,10 @@ pub struct Recording {
     pub time_origin_s: f64,
     /// Notes from the readers (e.g. the Vicon/Bertec ORIGIN correction).
     pub notes: Vec<String>,
+    /// Each leg's frontal knee alignment standing in the static trial, `[right, left]`;
+    /// `None` without a static trial of its own (the walking trial standing in) or where the
+    /// leg's segments were never all tracked in it.
+    pub standing_knee: [Option<KneeAlignment>; 2],
     /// The EMG channels `[emg]` names, from the marker file's analog channels.
     pub emg: Option<EmgTrack>,
 }
@@ -875,15 +879,22 @@ pub fn calibrate_with(
     // Resolving against the static file's own labels first names a marker it lacks in its
     // own terms.
     resolve(raw, &static_markers.labels, static_file)?;
+    let all = with_static_markers(labels, &static_markers.labels);
+    let frames = remap(&static_markers.frames, &static_markers.labels, &all);
+    let set = resolve(raw, &all, static_file)?;
+    calibrate_resolved(set, measurements, &frames, &all, static_file)
+}
+
+/// `labels`, then the markers of `static_labels` that `labels` lacks: one index serves a
+/// walking (or live) layout and the static trial calibrated for it.
+fn with_static_markers(labels: &[String], static_labels: &[String]) -> Vec<String> {
     let mut all = labels.to_vec();
-    for l in &static_markers.labels {
+    for l in static_labels {
         if !all.contains(l) {
             all.push(l.clone());
         }
     }
-    let frames = remap(&static_markers.frames, &static_markers.labels, &all);
-    let set = resolve(raw, &all, static_file)?;
-    calibrate_resolved(set, measurements, &frames, &all, static_file)
+    all
 }
 
 /// Calibrates `raw` for `mode` (`functional` or `auto`, [`functional::calibrate`]): the
@@ -903,12 +914,7 @@ pub fn calibrate_functional(
 ) -> Result<(Calibration, Vec<String>), RecordingError> {
     // As in `calibrate_with`: the static-only markers are appended to the walking labels,
     // so one index serves both trials (the walking frames simply lack the appended ones).
-    let mut all = walking.labels.clone();
-    for l in &static_markers.labels {
-        if !all.contains(l) {
-            all.push(l.clone());
-        }
-    }
+    let mut all = with_static_markers(&walking.labels, &static_markers.labels);
     // A landmark marker (epicondyle, malleolus, heel, toe) that neither file has is simply
     // missing: that is what functional methods are for. Tracked markers must still exist.
     let tracked = raw.tracking_marker_names();
@@ -972,6 +978,48 @@ pub fn calibrate_on_frames_with(
 ) -> Result<Calibration, RecordingError> {
     let set = resolve(raw, labels, origin)?;
     calibrate_resolved(set, measurements, frames, labels, origin)
+}
+
+/// Each leg's standing knee alignment on the static trial
+/// ([`crate::calibration::static_alignment`]), its frames put in the walking labels' layout
+/// with the static-only markers appended, as the calibration was.
+fn standing_alignment(
+    calibration: &Calibration,
+    static_markers: &MarkerData,
+    labels: &[String],
+) -> [Option<KneeAlignment>; 2] {
+    let all = with_static_markers(labels, &static_markers.labels);
+    let frames = if static_markers.labels == all {
+        std::borrow::Cow::Borrowed(&static_markers.frames)
+    } else {
+        std::borrow::Cow::Owned(remap(&static_markers.frames, &static_markers.labels, &all))
+    };
+    crate::calibration::static_alignment(calibration, &frames)
+}
+
+/// One note per analysed leg with its standing knee alignment and knee landmarks' width:
+/// what a clinician checks against a radiograph.
+fn alignment_notes(
+    calibration: &Calibration,
+    standing_knee: &[Option<KneeAlignment>; 2],
+    static_file: &str,
+    legs: &[Leg],
+) -> Vec<String> {
+    legs.iter()
+        .filter_map(|&leg| {
+            let a = standing_knee[leg.index()]?;
+            let width = calibration
+                .knee_landmark_width_m(leg)
+                .map(|w| format!("; knee landmarks {:.0} mm apart", w * 1e3))
+                .unwrap_or_default();
+            Some(format!(
+                "{static_file}: standing {} knee {}{width} (reported, not applied: the joint \
+                 centres already carry it)",
+                leg.name(),
+                a.describe()
+            ))
+        })
+        .collect()
 }
 
 /// A marker set resolved against a list of labels.
@@ -1181,6 +1229,18 @@ impl Recording {
                 calibration
             }
         };
+        // A walking trial standing in for its own static trial has no standing posture.
+        let standing_knee = if static_path == markers_path {
+            [None; 2]
+        } else {
+            standing_alignment(&calibration, &static_markers, &markers.labels)
+        };
+        notes.extend(alignment_notes(
+            &calibration,
+            &standing_knee,
+            &static_path.display().to_string(),
+            legs,
+        ));
         let emg = match &manifest.emg {
             Some(section) => Some(read_emg(&markers_path, section)?),
             None => None,
@@ -1198,6 +1258,7 @@ impl Recording {
             calibration,
             time_origin_s,
             notes,
+            standing_knee,
             emg,
         })
     }
