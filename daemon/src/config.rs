@@ -11,7 +11,7 @@ use serde::Deserialize;
 
 use genu_schemas::Leg;
 
-use crate::muscles::{ModelError, MuscleModel, QuadricepsLine};
+use crate::muscles::{IliotibialBand, ModelError, MuscleModel, QuadricepsLine};
 
 /// Why a configuration was rejected.
 #[derive(Debug, thiserror::Error)]
@@ -221,6 +221,11 @@ pub struct SubjectConfig {
     /// How the quadriceps pass the knee: `per_muscle` (default: each keeps its own gait2392
     /// path) or `patellar_tendon` (all four share their F0-weighted mean line).
     pub quadriceps_line: QuadricepsLine,
+    /// What crosses the knee along the iliotibial band: `tfl` (default: the tensor fasciae
+    /// latae alone, as gait2392 has it) or `tfl_and_upper_gluteus_maximus` (gait2392's two
+    /// upper gluteus maximus bundles also end on the tibia along the band;
+    /// docs/static-optimisation.md, "Iliotibial band").
+    pub iliotibial_band: IliotibialBand,
     /// Scale moment arms and knee offsets to the subject: `off` (default), `config` (use
     /// `thigh_length_m` and `shank_length_m`) or `kinematics` (the frame's joint-centre
     /// distances).
@@ -254,6 +259,7 @@ impl Default for SubjectConfig {
             legs: vec![LegName::Right, LegName::Left],
             model: None,
             quadriceps_line: QuadricepsLine::PerMuscle,
+            iliotibial_band: IliotibialBand::Tfl,
             muscle_scaling: MuscleScalingSource::Off,
             thigh_length_m: None,
             shank_length_m: None,

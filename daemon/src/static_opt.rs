@@ -22,8 +22,8 @@ use crate::config::{Config, MusclePhysiology, MuscleScalingSource, NO_PHYSIOLOGY
 use crate::contact::{ContactForces, ContactGeometry, split_point_contact};
 use crate::emg::{EmgActivations, MAX_EMG_CHANNELS};
 use crate::muscles::{
-    KNEE, LegMuscles, MAX_MUSCLES_PER_LEG, MuscleGroup, MuscleModel, MuscleOutputs, QuadricepsLine,
-    Scaling, SegmentLengths,
+    IliotibialBand, KNEE, LegMuscles, MAX_MUSCLES_PER_LEG, MuscleGroup, MuscleModel, MuscleOutputs,
+    QuadricepsLine, Scaling, SegmentLengths, route_iliotibial_band,
 };
 use crate::qp::clarabel::ClarabelQp;
 use crate::qp::{ActiveSetSolver, MAX_VARS, QpError, QpProblem, QpStatus, Start, WorkingSet};
@@ -288,6 +288,7 @@ impl OnsetWarmStart {
 pub struct StaticOptimisation {
     model: MuscleModel,
     quadriceps: QuadricepsLine,
+    iliotibial_band: IliotibialBand,
     scaling_source: MuscleScalingSource,
     /// Fixed scaling (`off` or `config`); `kinematics` scales per frame instead.
     scaling: [Scaling; 2],
@@ -423,6 +424,7 @@ impl StaticOptimisation {
         Ok(StaticOptimisation {
             legs: [work(Leg::Right)?, work(Leg::Left)?],
             quadriceps: cfg.subject.quadriceps_line,
+            iliotibial_band: cfg.subject.iliotibial_band,
             scaling_source: cfg.subject.muscle_scaling,
             scaling,
             rows,
@@ -512,6 +514,9 @@ impl StaticOptimisation {
                 out,
             ),
         };
+        if self.iliotibial_band == IliotibialBand::TflAndUpperGluteusMaximus {
+            route_iliotibial_band(self.model.muscles(leg), out);
+        }
         w.strengths.update(
             self.physiology,
             self.model.muscles(leg),

@@ -287,6 +287,24 @@ pub struct CheckPoint {
     pub musculotendon_length_m: Vec<f64>,
 }
 
+/// What crosses the knee along the iliotibial band (ITB), the lateral thigh's tension band
+/// from the iliac crest to Gerdy's tubercle on the tibia.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum IliotibialBand {
+    /// Tensor fasciae latae alone, as gait2392 models the band: its path ends on the tibia
+    /// along the ITB, and every gluteus maximus bundle ends on the femur. The default.
+    #[default]
+    Tfl,
+    /// Also the upper gluteus maximus: the superior two of gait2392's three bundles
+    /// (`glut_max1`, `glut_max2`) take the TFL's knee terms (knee moment arm, axial cosine c,
+    /// frontal moment arm w) as well as their own hip ones. The upper part of the muscle, the
+    /// greater part of its insertion (Gray's Anatomy), ends in the ITB, not on the femur, so
+    /// its tension reaches the tibia laterally. Their lengths keep their femoral
+    /// insertion's (a rigid band adds no length that changes with the knee).
+    TflAndUpperGluteusMaximus,
+}
+
 /// How the quadriceps pass the knee in the frontal plane.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -587,6 +605,31 @@ impl MuscleModel {
         }
         r
     }
+}
+
+/// Routes the upper gluteus maximus along the TFL's knee line for
+/// [`IliotibialBand::TflAndUpperGluteusMaximus`]: each such bundle's knee moment arm, axial
+/// cosine, frontal moment arm and offset become the TFL's at this state. A model without a
+/// TFL, or without bundles so named, is left as it is. Call after evaluating `out`.
+pub fn route_iliotibial_band(muscles: &[Muscle], out: &mut LegMuscles) {
+    let Some(tfl) = muscles.iter().position(|m| m.group == MuscleGroup::Tfl) else {
+        return;
+    };
+    let band = out.states[tfl];
+    for (m, s) in muscles.iter().zip(out.states.iter_mut()) {
+        if is_upper_gluteus_maximus(m) {
+            s.moment_arms_m[KNEE] = band.moment_arms_m[KNEE];
+            s.knee_axial_cosine = band.knee_axial_cosine;
+            s.knee_frontal_moment_arm_m = band.knee_frontal_moment_arm_m;
+            s.knee_medial_offset_m = band.knee_medial_offset_m;
+        }
+    }
+}
+
+/// gait2392's superior and middle gluteus maximus bundles (`glut_max1_*`, `glut_max2_*`).
+fn is_upper_gluteus_maximus(m: &Muscle) -> bool {
+    m.group == MuscleGroup::GluteusMaximus
+        && (m.name.starts_with("glut_max1_") || m.name.starts_with("glut_max2_"))
 }
 
 fn share_patellar_tendon_line(muscles: &[Muscle], out: &mut LegMuscles) {

@@ -1,6 +1,6 @@
 //! Tests of loading and evaluating the muscle model, and of the Thelen 2003 functions.
 
-#![allow(clippy::unwrap_used)]
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 use super::*;
 
 fn model() -> MuscleModel {
@@ -819,4 +819,46 @@ fn thelen2003_with_a_model_without_physiology_is_an_error_naming_the_fix() {
             && msg.contains("\"ideal\""),
         "{msg}"
     );
+}
+
+#[test]
+fn the_upper_gluteus_maximus_routed_along_the_band_takes_the_tfls_knee_line() {
+    let m = model();
+    let q = [0.3, -0.05, 0.0, -0.4, 0.1];
+    for leg in Leg::BOTH {
+        let mut out = LegMuscles::default();
+        m.evaluate(leg, &q, QuadricepsLine::PerMuscle, &Scaling::NONE, &mut out);
+        let before = out.clone();
+        route_iliotibial_band(m.muscles(leg), &mut out);
+        let index = |prefix: &str| {
+            m.muscles(leg)
+                .iter()
+                .position(|mu| mu.name.starts_with(prefix))
+                .expect("gait2392 has it")
+        };
+        let tfl = out.states[index("tfl_")];
+        assert!(
+            tfl.knee_frontal_moment_arm_m < -0.02,
+            "the band passes laterally"
+        );
+        for upper in ["glut_max1_", "glut_max2_"] {
+            let (s, was) = (out.states[index(upper)], before.states[index(upper)]);
+            assert_eq!(
+                was.knee_axial_cosine, 0.0,
+                "{upper} ends on the femur in gait2392"
+            );
+            assert_eq!(s.moment_arms_m[KNEE], tfl.moment_arms_m[KNEE]);
+            assert_eq!(s.knee_axial_cosine, tfl.knee_axial_cosine);
+            assert_eq!(s.knee_frontal_moment_arm_m, tfl.knee_frontal_moment_arm_m);
+            // Its hip moment arms are its own.
+            assert_eq!(s.moment_arms_m[..KNEE], was.moment_arms_m[..KNEE]);
+        }
+        // The lower bundle and every other muscle are untouched.
+        for (i, (s, was)) in out.as_slice().iter().zip(before.as_slice()).enumerate() {
+            let name = &m.muscles(leg)[i].name;
+            if !(name.starts_with("glut_max1_") || name.starts_with("glut_max2_")) {
+                assert_eq!(s, was, "{name}");
+            }
+        }
+    }
 }
