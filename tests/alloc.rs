@@ -8,7 +8,8 @@ use genu_client::replay::TrialSample;
 use genu_client::synthetic::{SyntheticConfig, SyntheticGait};
 use genu_daemon::alloc_count::{self, CountingAllocator};
 use genu_daemon::config::{Config, MusclePhysiology};
-use genu_daemon::pipeline::Pipeline;
+use genu_daemon::pipeline::{EmgFeed, Pipeline};
+use genu_schemas::EmgFrame;
 
 #[global_allocator]
 static A: CountingAllocator = CountingAllocator;
@@ -40,27 +41,52 @@ fn corrupt(samples: &mut [TrialSample]) {
 
 #[test]
 fn warm_frames_allocate_nothing() {
-    count_allocations(false, MusclePhysiology::Ideal);
+    count_allocations(false, MusclePhysiology::Ideal, false);
 }
 
 #[test]
 fn bad_input_and_restarts_allocate_nothing() {
-    count_allocations(true, MusclePhysiology::Ideal);
+    count_allocations(true, MusclePhysiology::Ideal, false);
+}
+
+/// EMG-informed: `P/emg` frames through genud's `EmgFeed` (checks, held samples, the EMG
+/// processing) and the QP's EMG terms.
+#[test]
+fn warm_frames_with_emg_frames_allocate_nothing() {
+    count_allocations(false, MusclePhysiology::Ideal, true);
 }
 
 /// Force–length–velocity static optimisation: lengths, joint velocities and strengths per
 /// frame, and rows rebuilt whenever q̇ changes.
 #[test]
 fn warm_frames_with_thelen2003_strengths_allocate_nothing() {
-    count_allocations(false, MusclePhysiology::Thelen2003);
+    count_allocations(false, MusclePhysiology::Thelen2003, false);
 }
 
 #[test]
 fn bad_input_and_restarts_with_thelen2003_strengths_allocate_nothing() {
-    count_allocations(true, MusclePhysiology::Thelen2003);
+    count_allocations(true, MusclePhysiology::Thelen2003, false);
 }
 
-fn count_allocations(corrupted: bool, physiology: MusclePhysiology) {
+/// Two EMG channels at 2 kHz over `samples`' time span, in full `P/emg` frames.
+fn emg_frames(samples: &[TrialSample]) -> Vec<EmgFrame> {
+    let end_ns = samples.last().map_or(0, TrialSample::t_ns);
+    let id = genu_schemas::emg::channels_id(&["gmed", "medgas"]);
+    let mut frames = Vec::new();
+    let mut frame = EmgFrame::starting(0, id, 2);
+    for k in 0..=end_ns / 500_000 {
+        let t = k as f64 * 5e-4;
+        let burst = (2.0 * std::f64::consts::PI * 90.0 * t).sin();
+        frame.push(k * 500_000, &[burst, 0.5 * burst]);
+        if frame.is_full() {
+            frames.push(frame);
+            frame = EmgFrame::starting(frame.next_seq(), id, 2);
+        }
+    }
+    frames
+}
+
+fn count_allocations(corrupted: bool, physiology: MusclePhysiology, emg: bool) {
     let samples: Vec<TrialSample> = SyntheticGait::new(SyntheticConfig {
         steps: Some(12),
         ..SyntheticConfig::default()
@@ -68,6 +94,21 @@ fn count_allocations(corrupted: bool, physiology: MusclePhysiology) {
     .collect();
     let mut cfg = Config::default();
     cfg.solver.muscle_physiology = physiology;
+    let emg_frames = if emg {
+        cfg.emg.leg = Some(genu_daemon::config::LegName::Left);
+        cfg.emg.rate_hz = 2000.0;
+        cfg.emg
+            .muscles
+            .insert("gmed".into(), vec!["gluteus_medius".into()]);
+        cfg.emg
+            .muscles
+            .insert("medgas".into(), vec!["med_gas".into()]);
+        emg_frames(&samples)
+    } else {
+        Vec::new()
+    };
+    let mut queue = emg_frames.iter();
+    let mut feed = EmgFeed::new();
     let mut pipeline = Pipeline::new(&cfg).unwrap();
     let (warm, hot) = samples.split_at(samples.len() / 4);
     let mut hot = hot.to_vec();
@@ -79,6 +120,9 @@ fn count_allocations(corrupted: bool, physiology: MusclePhysiology) {
         for s in frames {
             match s {
                 TrialSample::Plates(f) => {
+                    feed.feed_until(&mut pipeline, f.t_ns, |slot| {
+                        queue.next().map(|e| *slot = *e).is_some()
+                    });
                     let out = pipeline.process_plates(f);
                     steps += out.steps.iter().flatten().count();
                     std::hint::black_box(out);
@@ -102,6 +146,15 @@ fn count_allocations(corrupted: bool, physiology: MusclePhysiology) {
     if corrupted {
         let c = pipeline.counters();
         assert!(c.outliers > 0 && c.discontinuities > 0, "{c:?}");
+    }
+    if emg {
+        let c = pipeline.counters();
+        assert!(c.emg_in > 8000 && c.emg_rejected == 0, "{c:?}");
+        assert_eq!(
+            pipeline.emg_now().valid,
+            0b11,
+            "the EMG informed the last frame"
+        );
     }
     assert_eq!(
         allocations,

@@ -509,6 +509,123 @@ fn a_replayed_recording_gives_the_same_steps_live_as_offline() {
     }
 }
 
+/// The Plug-in Gait capture with `[emg]`: two of its analog EMG channels on the left leg,
+/// with the gains `genu analyze` calibrates on this trial as `[emg.maximum_v]` (so neither
+/// side calibrates and both normalise alike). Written into `tmp` with absolute data paths.
+fn emg_trial(tmp: &TempDir) -> std::path::PathBuf {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("data/plug-in-gait");
+    let original = std::fs::read_to_string(dir.join("trial.toml")).unwrap();
+    let mut text = String::new();
+    for line in original.lines() {
+        let mut line = line.to_string();
+        for file in ["PiG_Motion3_FF.c3d", "PiG_Calibration3_FF.c3d"] {
+            line = line.replace(&format!("\"{file}\""), &format!("{:?}", dir.join(file)));
+        }
+        text.push_str(&line);
+        text.push('\n');
+    }
+    text.push_str(EMG_WIRING);
+    let path = tmp.path("trial.toml");
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+/// `[emg]` as the manifest and genud's config both give it.
+const EMG_WIRING: &str = "[emg]\nleg = \"left\"\n[emg.muscles]\nEMG1 = [\"med_gas\"]\nEMG2 = [\"gluteus_medius\"]\n[emg.maximum_v]\nEMG1 = 4.719047e-3\nEMG2 = 7.152515e-3\n";
+
+#[test]
+fn an_emg_informed_trial_gives_the_same_knee_load_live_as_offline() {
+    let _quiet = util::timing_lock();
+    let d = Domain::new("emglive");
+    let tmp = TempDir::new("emglive");
+    let trial = emg_trial(&tmp);
+    let config = tmp.path("genu.toml");
+    // A budget no frame reaches: live may not fall back where offline (no clock) cannot. The
+    // EMG is on the plates' analog clock, 1 kHz.
+    let genud_config = format!(
+        "[subject]\nmass_kg = 74.0\nheight_m = 1.76\n[plates]\nmapping = \"auto\"\n[solver]\nbudget_us = 1000000\n{}",
+        EMG_WIRING.replace("[emg]\n", "[emg]\nrate_hz = 1000\n")
+    );
+    std::fs::write(&config, genud_config).unwrap();
+    let genud = start_genud(&d, &["--config", config.to_str().unwrap()]);
+    let (recorder, frames, _steps) = record_in(&d, &tmp, "2");
+    let out = d.genu_output(&["replay", trial.to_str().unwrap(), "--speed", "4"], LONG);
+    let replay_log = String::from_utf8_lossy(&out.stderr).to_string();
+    assert!(out.status.success(), "{replay_log}");
+    assert!(
+        replay_log.contains("EMG at 1000 Hz on P/emg, channels EMG1, EMG2"),
+        "{replay_log}"
+    );
+    let sent = plates_sent(&out.stderr);
+    let emg_sent: u64 = replay_log
+        .split(" EMG samples in ")
+        .next()
+        .and_then(|s| s.rsplit(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no EMG count in: {replay_log}"));
+    assert!(recorder.wait_output(LONG).status.success());
+    let status = d.status();
+    genud.stop();
+    d.assert_clean();
+    // Every sample sent reached the EMG processing; none was refused or lost.
+    assert_eq!(status["emg_in"].as_u64(), Some(emg_sent), "{status}");
+    assert_eq!(status["emg_rejected"].as_u64(), Some(0), "{status}");
+    assert_eq!(status["emg_gaps"].as_u64(), Some(0), "{status}");
+    assert!(
+        emg_sent + 10 >= sent,
+        "{emg_sent} EMG samples for {sent} plate frames"
+    );
+
+    let live = Csv::read(&frames);
+    util::analyze_steps(&trial, &config, &tmp.path("offline"));
+    let off = Csv::read(&tmp.path("offline/frames.csv"));
+    assert_eq!(live.rows.len() as u64, 2 * sent);
+    assert_eq!(
+        live.rows.len(),
+        off.rows.len(),
+        "live and offline frame counts"
+    );
+    // Same frames, same EMG in the same order: identical numbers, frame for frame and leg
+    // for leg. Times differ only by the replay's clock offset.
+    let columns: Vec<&str> = live
+        .header
+        .iter()
+        .map(String::as_str)
+        .filter(|c| *c != "t_s")
+        .collect();
+    for (k, (a, b)) in live.rows.iter().zip(&off.rows).enumerate() {
+        for name in &columns {
+            assert_eq!(a[live.col(name)], b[off.col(name)], "row {k}, {name}");
+        }
+    }
+    // And the EMG did inform them: the plain analysis differs on the electrodes' leg, and no
+    // left-leg frame lacked EMG.
+    let plain_config = tmp.path("plain.toml");
+    std::fs::write(
+        &plain_config,
+        std::fs::read_to_string(&config)
+            .unwrap()
+            .replace("[emg]\n", "[emg]\nweight = 0\n"),
+    )
+    .unwrap();
+    util::analyze_steps(&trial, &plain_config, &tmp.path("plain"));
+    let plain = Csv::read(&tmp.path("plain/frames.csv"));
+    let (leg, medial, quality) = (live.col("leg"), live.col("medial_n"), live.col("quality"));
+    let moved = live
+        .rows
+        .iter()
+        .zip(&plain.rows)
+        .filter(|(a, b)| a[leg] == "left" && a[medial] != b[medial])
+        .count();
+    assert!(moved > 300, "the EMG moved {moved} left-leg frames");
+    let missing = genu_schemas::flags::EMG_MISSING;
+    assert!(
+        live.rows
+            .iter()
+            .all(|r| r[quality].parse::<u32>().unwrap() & missing == 0)
+    );
+}
+
 #[test]
 fn feedback_puts_thrust_steps_on_target_and_normal_steps_off_it() {
     // 20 normal steps per leg, then 20 with a medial thrust; baseline from the first 10 clean

@@ -146,9 +146,9 @@ pub fn emg_ready(
 
 /// One input of a recording, in the order the pipeline takes them.
 #[derive(Debug, Clone, Copy)]
-pub enum Input<'a> {
-    /// A plate or kinematics frame.
-    Trial(&'a TrialSample),
+pub enum Input<'a, T = &'a TrialSample> {
+    /// A plate or kinematics frame (or whatever else the merged stream carries).
+    Trial(T),
     /// An EMG sample.
     Emg(&'a EmgSample),
 }
@@ -159,17 +159,32 @@ pub fn in_order<'a>(
     samples: &'a [TrialSample],
     emg: &'a [EmgSample],
 ) -> impl Iterator<Item = Input<'a>> + 'a {
-    let (mut i, mut k) = (0usize, 0usize);
+    with_emg(samples.iter(), emg, |s| match s {
+        TrialSample::Plates(f) => Some(f.t_ns),
+        TrialSample::Kinematics(_) => None,
+    })
+}
+
+/// `items` with `emg` (both time-ordered) merged by the one rule live and offline share:
+/// each EMG sample goes in before the first plate frame at or after its time (`plate_t_ns`
+/// says which items are plate frames, and their time). EMG after the last item is left out.
+/// `genu replay` publishes in this order, and `genu analyze` computes in it.
+pub fn with_emg<'a, T: 'a>(
+    items: impl Iterator<Item = T> + 'a,
+    emg: &'a [EmgSample],
+    plate_t_ns: impl Fn(&T) -> Option<u64> + 'a,
+) -> impl Iterator<Item = Input<'a, T>> + 'a {
+    let mut items = items.peekable();
+    let mut k = 0usize;
     std::iter::from_fn(move || {
-        let next = samples.get(i)?;
-        if let (TrialSample::Plates(f), Some(e)) = (next, emg.get(k))
-            && e.t_ns <= f.t_ns
+        let next = items.peek()?;
+        if let (Some(t_ns), Some(e)) = (plate_t_ns(next), emg.get(k))
+            && e.t_ns <= t_ns
         {
             k += 1;
             return Some(Input::Emg(e));
         }
-        i += 1;
-        Some(Input::Trial(next))
+        items.next().map(Input::Trial)
     })
 }
 

@@ -1,6 +1,10 @@
 //! Replay: publishes a recorded or generated trial onto `P/force_plates` and `P/kinematics`
 //! (or, with markers, `P/markers` under a layout on `P/marker_layout`) at its own rates,
-//! paced at real time × `speed` (or as fast as possible).
+//! paced at real time × `speed` (or as fast as possible); with EMG, also `P/emg`.
+//!
+//! EMG samples are batched into `EmgFrame`s: a frame is sent when it is full and before any
+//! plate frame, so every EMG sample at or before a plate frame's instant is out before it, in
+//! the order offline analysis takes them (`analysis::with_emg`), on the same re-stamped clock.
 //!
 //! Owns pacing and re-stamping. Each frame's `t_ns` becomes `t_base + (t − t_first)`, with
 //! `t_base` the CLOCK_MONOTONIC reading at start: at speed 1 a replayed frame looks exactly
@@ -10,8 +14,9 @@
 
 use std::time::Duration;
 
+use genu_daemon::emg::EmgSample;
 use genu_schemas::clock::monotonic_ns;
-use genu_schemas::{ForcePlateFrame, KinematicsFrame, MarkerFrame, MarkerLayout};
+use genu_schemas::{EmgFrame, ForcePlateFrame, KinematicsFrame, MarkerFrame, MarkerLayout};
 
 use genu_schemas::ports::{IpcError, Outbox, Session};
 
@@ -50,6 +55,8 @@ pub enum ReplayItem {
     Trial(TrialSample),
     /// A marker frame under the replay's layout.
     Markers(MarkerFrame),
+    /// An EMG sample, `[emg.muscles]`' channels in order.
+    Emg(EmgSample),
 }
 
 impl From<TrialSample> for ReplayItem {
@@ -64,6 +71,7 @@ impl ReplayItem {
         match self {
             ReplayItem::Trial(s) => s.t_ns(),
             ReplayItem::Markers(f) => f.t_ns,
+            ReplayItem::Emg(e) => e.t_ns,
         }
     }
 }
@@ -117,6 +125,10 @@ pub struct ReplayStats {
     pub kinematics_sent: u64,
     /// Marker frames published.
     pub markers_sent: u64,
+    /// EMG samples published, and the `P/emg` frames that carried them.
+    pub emg_samples_sent: u64,
+    /// `P/emg` frames published.
+    pub emg_frames_sent: u64,
     /// Largest lateness of a send against its schedule, ns.
     pub max_late_ns: u64,
     /// True when SIGINT/SIGTERM ended the replay before its samples did.
@@ -128,6 +140,14 @@ pub struct ReplayPorts {
     plates: Outbox<ForcePlateFrame>,
     kinematics: Outbox<KinematicsFrame>,
     markers: Option<MarkerPorts>,
+    emg: Option<EmgPorts>,
+}
+
+/// The EMG stream's port and what its frames say about their channels.
+struct EmgPorts {
+    frames: Outbox<EmgFrame>,
+    channels_id: u64,
+    channel_count: usize,
 }
 
 /// The marker stream's ports and the layout its frames follow.
@@ -144,7 +164,22 @@ impl ReplayPorts {
             plates: session.outbox()?,
             kinematics: session.outbox()?,
             markers: None,
+            emg: None,
         })
+    }
+
+    /// Also publishes `P/emg`, channels labelled `labels` in order (`[emg.muscles]`' order).
+    pub fn with_emg<S: AsRef<str>>(
+        mut self,
+        session: &Session,
+        labels: &[S],
+    ) -> Result<Self, IpcError> {
+        self.emg = Some(EmgPorts {
+            frames: session.outbox()?,
+            channels_id: genu_schemas::emg::channels_id(labels),
+            channel_count: labels.len(),
+        });
+        Ok(self)
     }
 
     /// Opens the plate and kinematics publishers, and the marker publishers under `layout`,
@@ -164,6 +199,22 @@ impl ReplayPorts {
     }
 }
 
+/// `items` with the trial's EMG samples merged in, each before the first plate frame at or
+/// after its time (the order `genu analyze` computes in).
+pub fn with_emg<'a>(
+    items: impl Iterator<Item = ReplayItem> + 'a,
+    emg: &'a [EmgSample],
+) -> impl Iterator<Item = ReplayItem> + 'a {
+    let plate_t_ns = |i: &ReplayItem| match i {
+        ReplayItem::Trial(TrialSample::Plates(f)) => Some(f.t_ns),
+        _ => None,
+    };
+    crate::analysis::with_emg(items, emg, plate_t_ns).map(|i| match i {
+        crate::analysis::Input::Trial(item) => item,
+        crate::analysis::Input::Emg(e) => ReplayItem::Emg(*e),
+    })
+}
+
 /// Publishes `samples` until they end or SIGINT/SIGTERM (then `interrupted`, with the totals
 /// sent). `progress` is called about once a second with the totals so far and the trial time
 /// reached, s.
@@ -179,9 +230,16 @@ pub fn replay<S: Into<ReplayItem>>(
     let mut stats = ReplayStats::default();
     let mut last_progress = start;
     let mut last_check = start;
+    let mut emg = EmgBatch::new(ports.emg.as_ref());
     for sample in samples {
         let sample = sample.into();
         let (due, stamp) = pacer.schedule(sample.t_ns());
+        if let ReplayItem::Emg(mut e) = sample {
+            // Not paced: it waits in the batch, which goes out with the next plate frame.
+            e.t_ns = stamp;
+            emg.push(&e, &mut stats)?;
+            continue;
+        }
         let now = monotonic_ns();
         if due > now {
             let wait = due - now;
@@ -214,6 +272,8 @@ pub fn replay<S: Into<ReplayItem>>(
         }
         match sample {
             ReplayItem::Trial(TrialSample::Plates(mut f)) => {
+                // The EMG of this instant and before goes first, as offline order has it.
+                emg.flush(&mut stats)?;
                 f.t_ns = stamp;
                 ports.plates.send(f)?;
                 stats.plates_sent += 1;
@@ -231,6 +291,7 @@ pub fn replay<S: Into<ReplayItem>>(
                     stats.markers_sent += 1;
                 }
             }
+            ReplayItem::Emg(_) => {}
         }
         if now - last_progress >= 1_000_000_000 {
             if let Some(m) = &ports.markers {
@@ -240,7 +301,60 @@ pub fn replay<S: Into<ReplayItem>>(
             last_progress = now;
         }
     }
+    emg.flush(&mut stats)?;
     Ok(stats)
+}
+
+/// The `P/emg` frame being filled, and its port.
+struct EmgBatch<'a> {
+    ports: Option<&'a EmgPorts>,
+    frame: EmgFrame,
+}
+
+impl<'a> EmgBatch<'a> {
+    fn new(ports: Option<&'a EmgPorts>) -> Self {
+        let frame = ports.map_or_else(EmgFrame::default, |p| {
+            EmgFrame::starting(0, p.channels_id, p.channel_count)
+        });
+        EmgBatch { ports, frame }
+    }
+
+    /// Adds a sample (dropped when the replay publishes no EMG), sending a full frame.
+    fn push(&mut self, e: &EmgSample, stats: &mut ReplayStats) -> Result<(), IpcError> {
+        if self.ports.is_none() {
+            return Ok(());
+        }
+        let mut signal_v = e.signal_v;
+        for (k, v) in signal_v.iter_mut().enumerate() {
+            if e.valid & (1 << k) == 0 {
+                *v = f64::NAN;
+            }
+        }
+        self.frame.push(e.t_ns, &signal_v);
+        if self.frame.is_full() {
+            self.flush(stats)?;
+        }
+        Ok(())
+    }
+
+    /// Sends the frame if it holds any sample, and starts the next.
+    fn flush(&mut self, stats: &mut ReplayStats) -> Result<(), IpcError> {
+        let Some(ports) = self.ports else {
+            return Ok(());
+        };
+        if self.frame.is_empty() {
+            return Ok(());
+        }
+        ports.frames.send(self.frame)?;
+        stats.emg_samples_sent += u64::from(self.frame.sample_count);
+        stats.emg_frames_sent += 1;
+        self.frame = EmgFrame::starting(
+            self.frame.next_seq(),
+            ports.channels_id,
+            ports.channel_count,
+        );
+        Ok(())
+    }
 }
 
 /// True when a sleep was cut short by SIGINT/SIGTERM; other errors pass on.
@@ -327,6 +441,11 @@ impl<S: Into<ReplayItem>, I: Iterator<Item = S>, F: FnMut() -> I> Iterator for L
                 f.seq = self.continued(2, f.seq);
                 ReplayItem::Markers(f)
             }
+            // The EMG's seqs are the replay's own count of samples sent: they run on.
+            ReplayItem::Emg(mut e) => {
+                e.t_ns = t;
+                ReplayItem::Emg(e)
+            }
         })
     }
 }
@@ -375,6 +494,7 @@ mod tests {
                 ReplayItem::Trial(TrialSample::Plates(f)) => (f.seq, f.t_ns),
                 ReplayItem::Trial(TrialSample::Kinematics(f)) => (f.seq, f.t_ns),
                 ReplayItem::Markers(f) => (f.seq, f.t_ns),
+                ReplayItem::Emg(e) => (0, e.t_ns),
             })
             .collect();
         assert_eq!(

@@ -14,8 +14,9 @@
 
 use crate::filter::{Biquad, BiquadCoefficients};
 
-/// EMG channels genu carries (the Grand Challenge captures have 16 per leg).
-pub const MAX_EMG_CHANNELS: usize = 16;
+/// EMG channels genu carries (the Grand Challenge captures have 16 per leg): as many as a
+/// `P/emg` frame has.
+pub use genu_schemas::MAX_EMG_CHANNELS;
 
 /// One EMG sample of every channel, as an amplifier or a file gives it.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -17,9 +17,9 @@ use iceoryx2::prelude::ZeroCopySend;
 
 use crate::services::{self, Topic, TopicPayload};
 use crate::{
-    AlternativeEstimates, DaemonStatus, ForcePlateFrame, KinematicsFrame, KneeLoadFrame, LegLoad,
-    MarkerFrame, MarkerLayout, MuscleWeight, PlateReading, SegmentPose, SolverReport, StepEvent,
-    Subject, TrackRequest,
+    AlternativeEstimates, DaemonStatus, EmgFrame, ForcePlateFrame, KinematicsFrame, KneeLoadFrame,
+    LegLoad, MarkerFrame, MarkerLayout, MuscleWeight, PlateReading, SegmentPose, SolverReport,
+    StepEvent, Subject, TrackRequest,
 };
 
 /// What one element of a field is: a primitive (`f64`, `u64`, `u32`, `u8`, …) or another wire
@@ -306,7 +306,7 @@ wire_types! {
         deadline_misses, latency_records_dropped, hot_loop_allocations, ipc_allocations,
         latency_p50_ns, latency_p99_ns, latency_p999_ns, latency_max_ns, latency_total_p99_ns,
         knee_load_subscribers, wait_strategy, config_hash, body_weight_n, height_m,
-        subject_session_id, subjects_rejected, subject_name,
+        subject_session_id, subjects_rejected, emg_in, emg_rejected, emg_gaps, subject_name,
     }
     published MarkerFrame { seq, t_ns, layout_id, marker_count, reserved, valid_mask, positions_m }
     published MarkerLayout { layout_id, marker_count, reserved, names }
@@ -317,6 +317,7 @@ wire_types! {
         medial_offset_mm, lateral_offset_mm, plateau_tilt_deg, plate_mapping, reserved2, weights,
         name,
     }
+    published EmgFrame { seq, channels_id, channel_count, sample_count, t_ns, valid_mask, signal_v }
 }
 
 /// A topic whose payload type is not in [`wire_types`] (a new topic added to [`Topic::ALL`]
@@ -373,6 +374,8 @@ pub fn constants() -> Vec<(&'static str, u64)> {
             "MARKER_NAME_BYTES",
             crate::markers::MARKER_NAME_BYTES as u64,
         ),
+        ("MAX_EMG_CHANNELS", crate::MAX_EMG_CHANNELS as u64),
+        ("EMG_FRAME_SAMPLES", crate::EMG_FRAME_SAMPLES as u64),
         ("TRACK_RECALIBRATE", u64::from(crate::TRACK_RECALIBRATE)),
         ("PLATE_SATURATED", u64::from(flags::PLATE_SATURATED)),
         ("PLATE_INVALID", u64::from(flags::PLATE_INVALID)),

@@ -12,6 +12,7 @@
 //! the ports in [`ports`] that genud and every client share.
 
 pub mod clock;
+pub mod emg;
 pub mod flags;
 pub mod layout;
 pub mod markers;
@@ -19,6 +20,7 @@ pub mod ports;
 pub mod services;
 pub mod subject;
 
+pub use emg::{EMG_FRAME_SAMPLES, EmgFrame, MAX_EMG_CHANNELS};
 pub use markers::{
     LayoutError, MAX_MARKERS, MarkerFrame, MarkerLayout, TRACK_RECALIBRATE, TrackRequest,
 };
@@ -351,7 +353,7 @@ pub struct StepEvent {
 /// genud's health, published at 1 Hz.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("genu::DaemonStatus/v4")]
+#[type_name("genu::DaemonStatus/v5")]
 pub struct DaemonStatus {
     /// Status message counter.
     pub seq: u64,
@@ -424,6 +426,12 @@ pub struct DaemonStatus {
     pub subject_session_id: u64,
     /// Subjects on `P/subject` that genud refused (each reported once in its log).
     pub subjects_rejected: u64,
+    /// EMG samples received on `P/emg` and given to the pipeline, in frames it accepted.
+    pub emg_in: u64,
+    /// `P/emg` frames refused: channels other than `[emg.muscles]` maps, or a malformed frame.
+    pub emg_rejected: u64,
+    /// EMG samples missing according to `P/emg`'s seqs (lost input).
+    pub emg_gaps: u64,
     /// The name of the subject in force, UTF-8, zero-padded; empty for the config's.
     pub subject_name: [u8; subject::SUBJECT_NAME_BYTES],
 }
@@ -440,7 +448,11 @@ const _: () = {
     assert!(size_of::<LegLoad>() == 72 + 32 + 80 + 8 + 8 + 16);
     assert!(size_of::<KneeLoadFrame>() == 40 + 2 * size_of::<LegLoad>());
     assert!(size_of::<StepEvent>() == 112);
-    assert!(size_of::<DaemonStatus>() == 8 * 27 + 8 + 8 + 16 + 16 + subject::SUBJECT_NAME_BYTES);
+    assert!(
+        size_of::<DaemonStatus>() == 8 * 27 + 8 + 8 + 16 + 16 + 24 + subject::SUBJECT_NAME_BYTES
+    );
+    assert!(size_of::<EmgFrame>() == 24 + (8 + 4 + 8 * MAX_EMG_CHANNELS) * EMG_FRAME_SAMPLES);
+    assert!(align_of::<EmgFrame>() == 8);
     assert!(align_of::<ForcePlateFrame>() == 8);
     assert!(align_of::<KinematicsFrame>() == 8);
     assert!(align_of::<KneeLoadFrame>() == 8);
@@ -468,6 +480,7 @@ mod tests {
                 TrackRequest::type_name(),
                 Subject::type_name(),
                 MuscleWeight::type_name(),
+                EmgFrame::type_name(),
             ]
         };
         for n in names {

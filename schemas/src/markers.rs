@@ -213,18 +213,24 @@ impl MarkerLayout {
     }
 
     fn computed_id(&self) -> u64 {
-        const OFFSET: u64 = 0xcbf2_9ce4_8422_2325;
-        const PRIME: u64 = 0x0000_0100_0000_01b3;
-        let mut hash = OFFSET;
-        for i in 0..(self.marker_count as usize).min(MAX_MARKERS) {
-            for &b in self.name_bytes(i).iter().chain(core::iter::once(&0)) {
-                hash ^= u64::from(b);
-                hash = hash.wrapping_mul(PRIME);
-            }
-        }
-        // 0 means "no layout" in a frame.
-        hash.max(1)
+        names_id((0..(self.marker_count as usize).min(MAX_MARKERS)).map(|i| self.name_bytes(i)))
     }
+}
+
+/// FNV-1a over each name's bytes followed by a 0 byte: the id of a list of names (a
+/// [`MarkerLayout`]'s markers, an [`crate::EmgFrame`]'s channels). Never 0, which means "no
+/// layout" in a frame.
+pub(crate) fn names_id<'a>(names: impl Iterator<Item = &'a [u8]>) -> u64 {
+    const OFFSET: u64 = 0xcbf2_9ce4_8422_2325;
+    const PRIME: u64 = 0x0000_0100_0000_01b3;
+    let mut hash = OFFSET;
+    for name in names {
+        for &b in name.iter().chain(core::iter::once(&0)) {
+            hash ^= u64::from(b);
+            hash = hash.wrapping_mul(PRIME);
+        }
+    }
+    hash.max(1)
 }
 
 /// [`TrackRequest::request`]: calibrate again on the next `seconds` of live frames.

@@ -14,8 +14,8 @@ use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 
 use crate::{
-    DaemonStatus, ForcePlateFrame, KinematicsFrame, KneeLoadFrame, MarkerFrame, MarkerLayout,
-    StepEvent, Subject, TrackRequest,
+    DaemonStatus, EmgFrame, ForcePlateFrame, KinematicsFrame, KneeLoadFrame, MarkerFrame,
+    MarkerLayout, StepEvent, Subject, TrackRequest,
 };
 
 /// Default domain prefix.
@@ -47,6 +47,8 @@ pub enum Topic {
     TrackControl,
     /// `P/subject`: [`Subject`], the session's subject, on change.
     Subject,
+    /// `P/emg`: [`EmgFrame`], surface EMG, several samples to a frame (1–2 kHz samples).
+    Emg,
 }
 
 /// Queue limits of a service. On open, iceoryx2 treats these as minimum requirements, so
@@ -65,7 +67,7 @@ pub struct Qos {
 
 impl Topic {
     /// Every topic, for cleanup and listing.
-    pub const ALL: [Topic; 9] = [
+    pub const ALL: [Topic; 10] = [
         Topic::ForcePlates,
         Topic::Kinematics,
         Topic::KneeLoad,
@@ -75,6 +77,7 @@ impl Topic {
         Topic::MarkerLayout,
         Topic::TrackControl,
         Topic::Subject,
+        Topic::Emg,
     ];
 
     /// The service name under `prefix`, e.g. `genu/knee_load`.
@@ -89,6 +92,7 @@ impl Topic {
             Topic::MarkerLayout => "marker_layout",
             Topic::TrackControl => "track_control",
             Topic::Subject => "subject",
+            Topic::Emg => "emg",
         };
         format!("{prefix}/{leaf}")
     }
@@ -156,6 +160,14 @@ impl Topic {
                 max_subscribers: 8,
                 max_buffer: 4,
                 history: 1,
+            },
+            // genud asks for the deepest queue: 256 frames hold 2 s at 2 kHz in one-sample
+            // frames (a replay's), far more in full ones, beside a full plate queue.
+            Topic::Emg => Qos {
+                max_publishers: 4,
+                max_subscribers: 8,
+                max_buffer: 256,
+                history: 0,
             },
         }
     }
@@ -264,6 +276,9 @@ impl TopicPayload for TrackRequest {
 }
 impl TopicPayload for Subject {
     const TOPIC: Topic = Topic::Subject;
+}
+impl TopicPayload for EmgFrame {
+    const TOPIC: Topic = Topic::Emg;
 }
 
 /// A topic's publish-subscribe service and its companion event service.

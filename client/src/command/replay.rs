@@ -114,23 +114,31 @@ pub fn run(args: ReplayArgs) -> anyhow::Result<()> {
                     eprint!("{}", progress_line(s, t_s, duration_s));
                 }
             };
+            let emg = recording.emg_samples();
+            let with_emg = |ports: ReplayPorts| match &recording.emg {
+                Some(e) => {
+                    eprintln!(
+                        "replay: EMG at {} Hz on P/emg, channels {}",
+                        e.rate_hz,
+                        e.labels.join(", ")
+                    );
+                    ports.with_emg(&session, &e.labels)
+                }
+                None => Ok(ports),
+            };
             if args.markers {
                 let layout = recording
                     .marker_layout()
                     .with_context(|| format!("{}: its markers", path.display()))?;
-                let ports = ReplayPorts::open_with_markers(&session, layout)?;
-                let trial = || recording.marker_samples(layout);
+                let ports = with_emg(ReplayPorts::open_with_markers(&session, layout)?)?;
+                let trial = || replay::with_emg(recording.marker_samples(layout), &emg);
                 replay_trial(&session, &ports, trial, &args, progress)
             } else {
-                let ports = ReplayPorts::open(&session)?;
+                let ports = with_emg(ReplayPorts::open(&session)?)?;
                 let samples = recording.samples();
-                replay_trial(
-                    &session,
-                    &ports,
-                    || samples.iter().copied(),
-                    &args,
-                    progress,
-                )
+                let trial =
+                    || replay::with_emg(samples.iter().copied().map(ReplayItem::from), &emg);
+                replay_trial(&session, &ports, trial, &args, progress)
             }
         }
         (None, true) => {
@@ -182,9 +190,9 @@ fn replay_trial<S: Into<ReplayItem>, I: Iterator<Item = S>>(
     }
 }
 
-/// "N plate frames and M kinematics (or marker) frames".
+/// "N plate frames and M kinematics (or marker) frames", and the EMG when there is any.
 fn sent(s: &ReplayStats) -> String {
-    if s.markers_sent > 0 {
+    let frames = if s.markers_sent > 0 {
         format!(
             "{} plate frames and {} marker frames",
             s.plates_sent, s.markers_sent
@@ -194,5 +202,12 @@ fn sent(s: &ReplayStats) -> String {
             "{} plate frames and {} kinematics frames",
             s.plates_sent, s.kinematics_sent
         )
+    };
+    if s.emg_frames_sent == 0 {
+        return frames;
     }
+    format!(
+        "{frames}, {} EMG samples in {} P/emg frames",
+        s.emg_samples_sent, s.emg_frames_sent
+    )
 }

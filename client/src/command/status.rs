@@ -53,7 +53,7 @@ fn us(ns: u64) -> f64 {
 }
 
 pub fn to_json(s: &DaemonStatus, prefix: &str) -> serde_json::Value {
-    serde_json::json!({
+    let mut json = serde_json::json!({
         "prefix": prefix,
         "seq": s.seq,
         "uptime_ns": s.uptime_ns,
@@ -94,7 +94,16 @@ pub fn to_json(s: &DaemonStatus, prefix: &str) -> serde_json::Value {
         "subject_session_id": format!("{:016x}", s.subject_session_id),
         "subject_name": subject_name(s),
         "subjects_rejected": s.subjects_rejected,
-    })
+    });
+    // Apart from the rest: one `json!` of every key passes serde_json's recursion limit.
+    for (key, value) in [
+        ("emg_in", s.emg_in),
+        ("emg_rejected", s.emg_rejected),
+        ("emg_gaps", s.emg_gaps),
+    ] {
+        json[key] = value.into();
+    }
+    json
 }
 
 /// The name of the subject in force; empty for genud's own config's.
@@ -128,6 +137,7 @@ fn to_text(s: &DaemonStatus, prefix: &str) -> String {
          gaps {}, rejected {}, stale {}, deadline misses {}, fallbacks {}, publish errors {}\n\
          kinematics rejected {}, kinematics gaps {}, outliers {}, discontinuities {}, interrupted steps {}\n\
          plate frames held for a late pose {} (of which the pose never came {})\n\
+         EMG samples {}, EMG samples lost {}, P/emg frames refused {}\n\
          receive→publish latency (last second): p50 {:.1} µs, p99 {:.1} µs, p99.9 {:.1} µs, max {:.1} µs\n\
          allocations after warm-up: genu hot loop {}, inside iceoryx2 sends {}; knee_load subscribers {}\n\
          {}\n",
@@ -151,6 +161,9 @@ fn to_text(s: &DaemonStatus, prefix: &str) -> String {
         s.steps_interrupted,
         s.kinematics_waits,
         s.kinematics_wait_timeouts,
+        s.emg_in,
+        s.emg_gaps,
+        s.emg_rejected,
         us(s.latency_p50_ns),
         us(s.latency_p99_ns),
         us(s.latency_p999_ns),

@@ -15,6 +15,7 @@
 //! leg's stances into [`StepEvent`]s. This file wires them in order.
 
 mod boundary;
+mod emg_feed;
 mod leg;
 mod plates;
 mod steps;
@@ -38,6 +39,7 @@ use crate::muscles::{ModelError, MuscleModel};
 use crate::static_opt::{LegLoadInput, StaticOptError, StaticOptimisation};
 use crate::validate::{PlateBounds, PlateLimits, PoseLimits};
 
+pub use emg_feed::{EmgFeed, EmgRefusal};
 use plates::PlateConditioner;
 use velocity::JointVelocity;
 
@@ -153,6 +155,12 @@ pub struct PipelineCounters {
     pub steps_interrupted: u64,
     /// Leg solves that took a fallback path (cold, Clarabel, held, failed).
     pub fallbacks: u64,
+    /// EMG samples of accepted `P/emg` frames given to the EMG processing.
+    pub emg_in: u64,
+    /// `P/emg` frames refused ([`EmgRefusal`]).
+    pub emg_rejected: u64,
+    /// EMG samples missing by seq.
+    pub emg_gaps: u64,
 }
 
 /// What one plate frame produced.
@@ -178,6 +186,8 @@ pub struct Pipeline {
     /// The EMG estimates current at the plate frame being processed.
     emg_now: EmgActivations,
     emg_max_age_ns: u64,
+    /// `[emg]`'s channels, which `P/emg` frames are checked against.
+    emg_channels: emg_feed::EmgChannels,
     legs_enabled: [bool; 2],
     geometry: ContactGeometry,
     ml_ratio: MlRatioModel,
@@ -249,6 +259,7 @@ impl Pipeline {
             emg: EmgProcessor::from_config(cfg),
             emg_now: EmgActivations::default(),
             emg_max_age_ns: (cfg.emg.max_age_ms * 1e6) as u64,
+            emg_channels: emg_feed::EmgChannels::of(cfg),
             statics: StaticOptimisation::new(cfg, model)?,
             last_static_inputs: [None, None],
             joint_velocity: [JointVelocity::default(); 2],
@@ -303,6 +314,9 @@ impl Pipeline {
     pub fn continue_from(&mut self, previous: &Pipeline) {
         self.counters = previous.counters;
         self.faults = previous.faults;
+        // The EMG stream runs on across sessions: its seqs, and what was said about it.
+        self.emg_channels.next_seq = previous.emg_channels.next_seq;
+        self.emg_channels.last_refusal = previous.emg_channels.last_refusal;
         for (leg, old) in self.legs.iter_mut().zip(&previous.legs) {
             leg.steps.continue_numbering(&old.steps);
         }

@@ -1,10 +1,11 @@
 //! The hot thread: owns the iceoryx2 ports and the pipeline, and runs
 //! wait → receive → compute → publish → notify for every plate frame.
 //!
-//! Kinematics are drained once each plate frame is in hand, just before it is processed,
-//! because a plate frame is the only thing that needs them: one wake-up source (the plate
-//! event) serves both streams, and every pose sent before the frame is in the history when it
-//! is used, so live output equals offline output frame for frame.
+//! Kinematics and EMG are drained once each plate frame is in hand, just before it is
+//! processed, because a plate frame is the only thing that needs them: one wake-up source
+//! (the plate event) serves every stream, and every pose and EMG sample sent before the frame
+//! is in the pipeline when it is used, so live output equals offline output frame for frame.
+//! EMG samples later than the frame are held for the frames they precede (`EmgFeed`).
 //! Nothing here blocks on a client: publishers use safe overflow, so a slow subscriber
 //! loses its oldest samples and genud loses nothing. The plate frame is processed in place in
 //! shared memory (`receive_with`), not copied out.
@@ -14,10 +15,10 @@ use std::time::Duration;
 
 use genu_daemon::config::{Config, WaitStrategy};
 use genu_daemon::muscles::MuscleModel;
-use genu_daemon::pipeline::{FrameClock, Pipeline};
+use genu_daemon::pipeline::{EmgFeed, FrameClock, Pipeline};
 use genu_schemas::clock::monotonic_ns;
 use genu_schemas::ports::{Inbox, Outbox, Session};
-use genu_schemas::{ForcePlateFrame, KinematicsFrame, KneeLoadFrame, StepEvent};
+use genu_schemas::{EmgFrame, ForcePlateFrame, KinematicsFrame, KneeLoadFrame, StepEvent};
 
 use crate::ShellError;
 use crate::session::{SESSION_GAP, SessionSlot};
@@ -60,6 +61,9 @@ pub struct HotLoop {
     session: Session,
     plates: Inbox<ForcePlateFrame>,
     kinematics: Inbox<KinematicsFrame>,
+    emg: Inbox<EmgFrame>,
+    /// The `P/emg` frame whose later samples wait for the plate frames they precede.
+    emg_feed: EmgFeed,
     knee_load: Outbox<KneeLoadFrame>,
     steps: Outbox<StepEvent>,
     pipeline: Pipeline,
@@ -104,12 +108,17 @@ impl HotLoop {
             genu_schemas::services::Topic::Kinematics.qos().max_buffer,
             0,
         )?;
+        // As deep as the service allows: EMG waits here while a backlog of plates is worked off.
+        let emg =
+            session.inbox::<EmgFrame>(genu_schemas::services::Topic::Emg.qos().max_buffer, 0)?;
         let knee_load = session.outbox::<KneeLoadFrame>()?;
         let steps = session.outbox::<StepEvent>()?;
         Ok(HotLoop {
             session,
             plates,
             kinematics,
+            emg,
+            emg_feed: EmgFeed::new(),
             knee_load,
             steps,
             pipeline: Pipeline::with_model(cfg, model)?,
@@ -298,6 +307,8 @@ impl HotLoop {
             let mut t_ready = 0;
             let pipeline = &mut self.pipeline;
             let kinematics = &self.kinematics;
+            let emg = &self.emg;
+            let emg_feed = &mut self.emg_feed;
             let budget_ns = self.budget_ns;
             let pose_wait_ns = self.pose_wait_ns;
             let output = match self.plates.receive_with(|f| {
@@ -313,6 +324,13 @@ impl HotLoop {
                 if pose_wait_ns > 0 {
                     wait = Self::await_pose(kinematics, pipeline, f.t_ns, t_received, pose_wait_ns);
                 }
+                // Every EMG sample at or before the frame's instant, as offline order gives
+                // them; later ones stay held. EMG is not waited for: a late sample goes in
+                // before the next frame, and the frame uses the estimate it has
+                // (`[emg] max_age_ms`).
+                emg_feed.feed_until(pipeline, f.t_ns, |slot| {
+                    matches!(emg.receive_with(|e| *slot = *e), Ok(Some(())))
+                });
                 // The solvers' budget starts once the inputs are in.
                 t_ready = monotonic_ns();
                 let deadline = t_ready + budget_ns;
@@ -392,6 +410,14 @@ impl HotLoop {
         SharedCounters::set(&c.kinematics_waits, self.pose_waits);
         SharedCounters::set(&c.kinematics_wait_timeouts, self.pose_wait_timeouts);
         SharedCounters::set(&c.deadline_misses, self.deadline_misses);
+        SharedCounters::set(&c.emg_in, p.emg_in);
+        if SharedCounters::get(&c.emg_rejected) != p.emg_rejected {
+            let code = self.pipeline.last_emg_refusal().map_or(0, |r| r.code());
+            c.emg_last_refusal
+                .store(code, std::sync::atomic::Ordering::Relaxed);
+            SharedCounters::set(&c.emg_rejected, p.emg_rejected);
+        }
+        SharedCounters::set(&c.emg_gaps, p.emg_gaps);
         let faults = self.pipeline.fault_counts();
         if faults.revision != self.faults_published {
             // Only when a count moved: bad input is the exception, so this costs nothing on

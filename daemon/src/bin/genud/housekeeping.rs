@@ -181,6 +181,9 @@ impl Housekeeping {
             height_m: self.in_force.height_m,
             subject_session_id: self.in_force.session_id,
             subjects_rejected: get(&c.subjects_rejected),
+            emg_in: get(&c.emg_in),
+            emg_rejected: get(&c.emg_rejected),
+            emg_gaps: get(&c.emg_gaps),
             subject_name: self.in_force.name,
         }
     }

@@ -28,6 +28,11 @@ pub struct SharedCounters {
     pub steps_interrupted: AtomicU64,
     pub kinematics_waits: AtomicU64,
     pub kinematics_wait_timeouts: AtomicU64,
+    pub emg_in: AtomicU64,
+    pub emg_rejected: AtomicU64,
+    pub emg_gaps: AtomicU64,
+    /// `EmgRefusal::code` of the last refused `P/emg` frame (0: none yet), for the warning.
+    pub emg_last_refusal: AtomicU32,
     /// Frames by fault kind (index = quality bit), plate and kinematics streams: what the
     /// housekeeping thread's rate-limited warnings report.
     pub plate_faults: [AtomicU64; 32],

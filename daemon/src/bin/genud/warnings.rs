@@ -5,9 +5,10 @@
 //! [`WARNING_PERIOD`], with how many frames it hit since the last warning and since start, so
 //! a source that sends NaN at 1 kHz costs one line per period, not a thousand.
 
-use std::sync::atomic::AtomicU64;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
+use genu_daemon::pipeline::EmgRefusal;
 use genu_schemas::flags;
 
 use crate::stats::SharedCounters;
@@ -22,10 +23,12 @@ struct StreamWarnings {
     last_warning: [Option<Instant>; 32],
 }
 
-/// The warnings state of both input streams.
+/// The warnings state of both input streams, and of `P/emg`'s refused frames.
 pub struct FaultWarnings {
     plate: StreamWarnings,
     kinematics: StreamWarnings,
+    emg_reported: u64,
+    emg_last_warning: Option<Instant>,
 }
 
 impl FaultWarnings {
@@ -33,6 +36,8 @@ impl FaultWarnings {
         FaultWarnings {
             plate: StreamWarnings::new("plate"),
             kinematics: StreamWarnings::new("kinematics"),
+            emg_reported: 0,
+            emg_last_warning: None,
         }
     }
 
@@ -41,6 +46,30 @@ impl FaultWarnings {
     pub fn report(&mut self, counters: &SharedCounters, now: Instant) {
         self.plate.report(&counters.plate_faults, now);
         self.kinematics.report(&counters.kinematics_faults, now);
+        self.report_emg(counters, now);
+    }
+
+    /// One warning per period while `P/emg` frames are refused, with the last reason.
+    fn report_emg(&mut self, counters: &SharedCounters, now: Instant) {
+        let total = SharedCounters::get(&counters.emg_rejected);
+        let new = total.saturating_sub(self.emg_reported);
+        let due = self
+            .emg_last_warning
+            .is_none_or(|t| now.duration_since(t) >= WARNING_PERIOD);
+        if new == 0 || !due {
+            return;
+        }
+        let code = counters.emg_last_refusal.load(Ordering::Relaxed);
+        let reason =
+            EmgRefusal::from_code(code).map_or("P/emg frames refused", |r| r.explanation());
+        tracing::warn!(
+            stream = "emg",
+            frames = new,
+            since_start = total,
+            "{new} P/emg frame(s) refused: {reason}"
+        );
+        self.emg_reported = total;
+        self.emg_last_warning = Some(now);
     }
 }
 
@@ -94,5 +123,23 @@ mod tests {
         assert_eq!(w.plate.reported[nan], 5, "held back within the period");
         w.report(&counters, start + WARNING_PERIOD);
         assert_eq!(w.plate.reported[nan], 9);
+    }
+
+    #[test]
+    fn refused_emg_is_warned_once_per_period() {
+        let counters = SharedCounters::default();
+        let mut w = FaultWarnings::new();
+        let start = Instant::now();
+        SharedCounters::set(&counters.emg_rejected, 3);
+        counters
+            .emg_last_refusal
+            .store(EmgRefusal::ChannelLabels.code(), Ordering::Relaxed);
+        w.report(&counters, start);
+        assert_eq!(w.emg_reported, 3);
+        SharedCounters::set(&counters.emg_rejected, 8);
+        w.report(&counters, start + Duration::from_secs(1));
+        assert_eq!(w.emg_reported, 3, "held back within the period");
+        w.report(&counters, start + WARNING_PERIOD);
+        assert_eq!(w.emg_reported, 8);
     }
 }
