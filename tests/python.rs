@@ -17,8 +17,8 @@ use std::time::Duration;
 use genu_schemas::ports::{Inbox, Outbox, Session};
 use genu_schemas::services::{Topic, TopicPayload};
 use genu_schemas::{
-    AlternativeEstimates, DaemonStatus, ForcePlateFrame, KinematicsFrame, KneeLoadFrame, Leg,
-    LegLoad, MarkerFrame, MarkerLayout, SolverReport, StepEvent, Subject, TrackRequest,
+    AlternativeEstimates, DaemonStatus, EmgFrame, ForcePlateFrame, KinematicsFrame, KneeLoadFrame,
+    Leg, LegLoad, MarkerFrame, MarkerLayout, SolverReport, StepEvent, Subject, TrackRequest,
 };
 
 use util::python::{python, repo};
@@ -273,6 +273,18 @@ fn rust_side(prefix: &str) -> RustSide {
                 ..Default::default()
             },
             |v| v.session_id == 209,
+        ),
+        both(
+            &s,
+            EmgFrame {
+                seq: 110,
+                ..Default::default()
+            },
+            |v| {
+                v.seq == 210
+                    && v.channel_count == 2
+                    && v.channels_id == genu_schemas::emg::channels_id(&["EMG1", "EMG2"])
+            },
         ),
     ];
     for topic in Topic::ALL {

@@ -28,6 +28,7 @@ from .errors import (
 )
 from .ports import (
     DEFAULT_PREFIX,
+    EMG,
     FORCE_PLATES,
     KINEMATICS,
     KNEE_LOAD,
@@ -46,6 +47,7 @@ from .ports import (
 )
 from .wire import (
     DaemonStatus,
+    EmgFrame,
     ForcePlateFrame,
     KinematicsFrame,
     KneeLoadFrame,
@@ -57,6 +59,7 @@ from .wire import (
     Subject,
     TrackRequest,
     describe_quality,
+    emg_channels_id,
 )
 
 __version__ = "0.1.0"
@@ -73,6 +76,7 @@ __all__ = [
     "PayloadTypeError",
     "UnknownTopic",
     "DEFAULT_PREFIX",
+    "EMG",
     "FORCE_PLATES",
     "KINEMATICS",
     "KNEE_LOAD",
@@ -89,6 +93,7 @@ __all__ = [
     "Topic",
     "topic",
     "DaemonStatus",
+    "EmgFrame",
     "ForcePlateFrame",
     "KinematicsFrame",
     "KneeLoadFrame",
@@ -100,4 +105,5 @@ __all__ = [
     "Subject",
     "TrackRequest",
     "describe_quality",
+    "emg_channels_id",
 ]

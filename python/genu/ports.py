@@ -37,6 +37,7 @@ from .wire import (
     EVENT_NEW_DATA,
     EVENT_NOTIFIER_DEAD,
     DaemonStatus,
+    EmgFrame,
     ForcePlateFrame,
     KinematicsFrame,
     KneeLoadFrame,
@@ -84,6 +85,7 @@ MARKERS = Topic("markers", MarkerFrame, 4, 8, 256, 0)
 MARKER_LAYOUT = Topic("marker_layout", MarkerLayout, 4, 8, 4, 1)
 TRACK_CONTROL = Topic("track_control", TrackRequest, 4, 4, 4, 0)
 SUBJECT = Topic("subject", Subject, 4, 8, 4, 1)
+EMG = Topic("emg", EmgFrame, 4, 8, 256, 0)
 
 #: Every genu service, in the Rust side's ``Topic::ALL`` order.
 TOPICS = (
@@ -96,6 +98,7 @@ TOPICS = (
     MARKER_LAYOUT,
     TRACK_CONTROL,
     SUBJECT,
+    EMG,
 )
 
 TopicLike = Union[Topic, str, type]

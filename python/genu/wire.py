@@ -53,6 +53,8 @@ LEGS_LEFT = 2
 PLATE_TO_NONE = 0
 PLATE_TO_RIGHT = 1
 PLATE_TO_LEFT = 2
+MAX_EMG_CHANNELS = 16
+EMG_FRAME_SAMPLES = 16
 
 _MASK_WORDS = (MAX_MARKERS + 63) // 64
 
@@ -357,7 +359,7 @@ class StepEvent(_Wire):
 class DaemonStatus(_Wire):
     """genud's health (``P/status``), 1 Hz, history 1."""
 
-    _type_name_ = "genu::DaemonStatus/v4"
+    _type_name_ = "genu::DaemonStatus/v5"
     _fields_ = [
         (name, ctypes.c_uint64)
         for name in (
@@ -397,6 +399,9 @@ class DaemonStatus(_Wire):
         ("height_m", ctypes.c_double),
         ("subject_session_id", ctypes.c_uint64),
         ("subjects_rejected", ctypes.c_uint64),
+        ("emg_in", ctypes.c_uint64),  # EMG samples taken from P/emg
+        ("emg_rejected", ctypes.c_uint64),  # P/emg frames refused
+        ("emg_gaps", ctypes.c_uint64),  # EMG samples lost by seq
         ("subject_name", ctypes.c_uint8 * SUBJECT_NAME_BYTES),
     ]
 
@@ -594,6 +599,61 @@ class Subject(_Wire):
         return s
 
 
+def emg_channels_id(labels: Sequence[str]) -> int:
+    """``EmgFrame.channels_id`` of channels labelled ``labels``, in order (the hash
+    ``MarkerLayout`` uses)."""
+    return _fnv1a_layout_id(label.encode("utf-8") for label in labels)
+
+
+class EmgFrame(_Wire):
+    """Consecutive samples of an EMG amplifier's channels (``P/emg``), each with its own
+    time on the plates' clock. Send a frame when it is full, when the source's chunk ends,
+    and before any plate frame later than its samples."""
+
+    _type_name_ = "genu::EmgFrame/v1"
+    _fields_ = [
+        ("seq", ctypes.c_uint64),  # number of the first sample; the next frame's is seq + sample_count
+        ("channels_id", ctypes.c_uint64),  # emg_channels_id(labels); 0 names none
+        ("channel_count", ctypes.c_uint32),
+        ("sample_count", ctypes.c_uint32),
+        ("t_ns", ctypes.c_uint64 * EMG_FRAME_SAMPLES),
+        ("valid_mask", ctypes.c_uint32 * EMG_FRAME_SAMPLES),  # per sample, bit k: channel k present
+        ("signal_v", (ctypes.c_double * MAX_EMG_CHANNELS) * EMG_FRAME_SAMPLES),
+    ]
+
+    @classmethod
+    def starting(cls, seq: int, labels: Sequence[str]) -> "EmgFrame":
+        """An empty frame whose first sample is number ``seq``, for channels ``labels``."""
+        if len(labels) > MAX_EMG_CHANNELS:
+            raise LayoutError(
+                f"{len(labels)} EMG channels: a frame carries at most {MAX_EMG_CHANNELS}; "
+                "publish the channels genud's [emg.muscles] maps"
+            )
+        return cls(seq=seq, channels_id=emg_channels_id(labels), channel_count=len(labels))
+
+    def push(self, t_ns: int, signal_v: Sequence[float]) -> bool:
+        """Appends a sample (a non-finite value is a missing channel); False when full."""
+        i = self.sample_count
+        if i >= EMG_FRAME_SAMPLES:
+            return False
+        valid = 0
+        for k, v in enumerate(list(signal_v)[: self.channel_count]):
+            self.signal_v[i][k] = float(v)
+            if math.isfinite(float(v)):
+                valid |= 1 << k
+        self.t_ns[i] = t_ns
+        self.valid_mask[i] = valid
+        self.sample_count = i + 1
+        return True
+
+    def is_full(self) -> bool:
+        return self.sample_count >= EMG_FRAME_SAMPLES
+
+    def next_seq(self) -> int:
+        """The number of the next frame's first sample."""
+        return self.seq + self.sample_count
+
+
 #: Every mirror, for the layout check and for lookups by name.
 WIRE_TYPES = (
     PlateReading,
@@ -611,4 +671,5 @@ WIRE_TYPES = (
     TrackRequest,
     MuscleWeight,
     Subject,
+    EmgFrame,
 )

@@ -30,7 +30,9 @@ TAGS = {
     "markers": ("seq", 106),
     "track_control": ("seq", 108),
     "subject": ("session_id", 109),
+    "emg": ("seq", 110),
 }
+EMG_LABELS = ["EMG1", "EMG2"]
 RUST_MARKER_NAMES = ["RASI", "LASI"]
 PYTHON_MARKER_NAMES = ["LTHI", "RKNE", "Subject01:RTOE"]
 
@@ -78,6 +80,9 @@ def main() -> int:
         for t in genu.TOPICS:
             if t.leaf == "marker_layout":
                 value = genu.MarkerLayout.from_names(PYTHON_MARKER_NAMES)
+            elif t.leaf == "emg":
+                # The channels' id is a hash each language computes itself.
+                value = genu.EmgFrame.starting(TAGS["emg"][1] + 100, EMG_LABELS)
             else:
                 field, tag = TAGS[t.leaf]
                 value = t.payload()
