@@ -203,6 +203,112 @@ fn a_trial_streamed_over_lsl_gives_the_offline_steps_back_over_lsl() {
 }
 
 #[test]
+fn an_lsl_emg_stream_reaches_p_emg_by_label_on_the_monotonic_clock() {
+    use genu_schemas::EmgFrame;
+    use genu_schemas::clock::monotonic_ns;
+    use genu_schemas::ports::Session;
+
+    let py = python();
+    let d = Domain::new("lslemg");
+    let host_out = py.output(&["-c", "import socket; print(socket.gethostname())"]);
+    let host = String::from_utf8_lossy(&host_out.stdout).trim().to_string();
+    let source_id = format!("genu-test-emg:{host}:{}", d.prefix);
+    let session = Session::open(&d.prefix, "test-emg").unwrap();
+    let inbox = session
+        .inbox::<EmgFrame>(genu_schemas::services::Topic::Emg.qos().max_buffer, 0)
+        .unwrap();
+    let lsl_in = bridge(&[
+        "in",
+        "--prefix",
+        &d.prefix,
+        "--markers",
+        "none",
+        "--forces",
+        "none",
+        "--emg",
+        &format!("source_id={source_id}"),
+        "--emg-channels",
+        "EMG1,EMG2",
+    ]);
+    const SAMPLES: u64 = 2000;
+    let mut source = py.spawn_test_script("lsl_emg_source.py", &[&source_id, &SAMPLES.to_string()]);
+    // Collect until every sample came (or a minute passed).
+    let mut frames = Vec::new();
+    let mut late_ns = Vec::new();
+    let deadline = Instant::now() + Duration::from_secs(60);
+    let mut got = 0;
+    while got < SAMPLES && Instant::now() < deadline {
+        match inbox
+            .next_within(&session, Duration::from_millis(100))
+            .unwrap()
+        {
+            Some(f) => {
+                let last = f.t_ns[f.sample_count as usize - 1];
+                late_ns.push(monotonic_ns() as i64 - last as i64);
+                got += u64::from(f.sample_count);
+                frames.push(f);
+            }
+            None => continue,
+        }
+    }
+    // The outlet goes when its stdin closes.
+    drop(source.child.as_mut().unwrap().stdin.take());
+    let source = source.wait_output(LONG);
+    let lsl_in = lsl_in.stop();
+    drop(inbox);
+    drop(session);
+    d.assert_clean();
+    let log = String::from_utf8_lossy(&lsl_in.stderr);
+    assert!(
+        source.status.success(),
+        "{}",
+        String::from_utf8_lossy(&source.stderr)
+    );
+    assert_eq!(got, SAMPLES, "{log}");
+
+    // In order, none lost, the two asked channels by label (EMG1 is sample k's k, EMG2 its
+    // −k), named by their id; the trigger left out.
+    let id = genu_schemas::emg::channels_id(&["EMG1", "EMG2"]);
+    let mut k = 0u64;
+    for f in &frames {
+        assert_eq!(f.seq, k, "{log}");
+        assert_eq!((f.channel_count, f.channels_id), (2, id));
+        for i in 0..f.sample_count as usize {
+            assert_eq!(f.signal_v[i][..2], [k as f64, -(k as f64)]);
+            assert_eq!(f.valid_mask[i], 0b11);
+            k += 1;
+        }
+    }
+    assert!(
+        frames.len() < SAMPLES as usize / 4,
+        "{} frames: samples are batched",
+        frames.len()
+    );
+    // Stamped on this machine's monotonic clock: 1 ms apart as the source stamped them, and
+    // the last sample of each frame at most a little before its arrival.
+    let t: Vec<u64> = frames
+        .iter()
+        .flat_map(|f| f.t_ns[..f.sample_count as usize].to_vec())
+        .collect();
+    assert!(
+        t.windows(2)
+            .all(|w| w[1].abs_diff(w[0]).abs_diff(1_000_000) < 1_000),
+        "1 ms steps"
+    );
+    late_ns.sort_unstable();
+    let median = late_ns[late_ns.len() / 2];
+    assert!(
+        (0..200_000_000).contains(&median),
+        "stamp → arrival median {median} ns"
+    );
+    eprintln!(
+        "LSL EMG: {got} samples in {} frames, stamp → P/emg arrival median {:.2} ms",
+        frames.len(),
+        median as f64 / 1e6
+    );
+}
+
+#[test]
 fn the_bridges_channel_rules_hold_for_every_source_layout() {
     // python/tests/test_lsl_channels.py: Qualisys, OptiTrack, Vicon and PhaseSpace marker
     // layouts, genu's and AMTI's force layouts, the plate equations, axes and numbering.

@@ -18,7 +18,7 @@ import enum
 import math
 import os
 import time
-from typing import Iterable, Sequence
+from typing import Iterable, Optional, Sequence
 
 from .errors import LayoutError
 
@@ -622,14 +622,20 @@ class EmgFrame(_Wire):
     ]
 
     @classmethod
-    def starting(cls, seq: int, labels: Sequence[str]) -> "EmgFrame":
-        """An empty frame whose first sample is number ``seq``, for channels ``labels``."""
-        if len(labels) > MAX_EMG_CHANNELS:
+    def starting(
+        cls, seq: int, labels: Optional[Sequence[str]] = None, channel_count: int = 0
+    ) -> "EmgFrame":
+        """An empty frame whose first sample is number ``seq``, for channels ``labels``
+        (their id in ``channels_id``), or ``channel_count`` channels the publisher names not
+        (``channels_id`` 0: genud then checks only their count)."""
+        count = len(labels) if labels is not None else channel_count
+        if count > MAX_EMG_CHANNELS:
             raise LayoutError(
-                f"{len(labels)} EMG channels: a frame carries at most {MAX_EMG_CHANNELS}; "
+                f"{count} EMG channels: a frame carries at most {MAX_EMG_CHANNELS}; "
                 "publish the channels genud's [emg.muscles] maps"
             )
-        return cls(seq=seq, channels_id=emg_channels_id(labels), channel_count=len(labels))
+        channels_id = emg_channels_id(labels) if labels is not None else 0
+        return cls(seq=seq, channels_id=channels_id, channel_count=count)
 
     def push(self, t_ns: int, signal_v: Sequence[float]) -> bool:
         """Appends a sample (a non-finite value is a missing channel); False when full."""

@@ -9,11 +9,12 @@ import contextlib
 import io
 
 from genu import wire
-from genu.lsl.bridge_in import ForceInput, _Input, _Numbering
+from genu.lsl.bridge_in import EmgInput, ForceInput, _Input, _Numbering
 from genu.lsl.channels import (
     Channel,
     ChannelError,
     cop_from_moments,
+    parse_emg,
     parse_forces,
     parse_markers,
     to_z_up,
@@ -205,6 +206,49 @@ class Streams(unittest.TestCase):
         self.assertEqual((force, cop, tz, flags), ((-10.0, -0.0, 700.0), (0.2, 0.3, 0.0), -1.0, 0))
         *_, flags = f.reading(p, [10.0, NAN, -700.0, 0.2, 0.3, 1.0])
         self.assertEqual(flags, wire.PLATE_INVALID)
+
+
+
+class Emg(unittest.TestCase):
+    CHANNELS = [Channel(label=l, unit="microvolts") for l in ("VL", "BF", "GM")]
+
+    def test_channels_are_picked_by_label_in_the_order_asked(self):
+        e = parse_emg(self.CHANNELS, 1, ["BF", "GM"], wire.MAX_EMG_CHANNELS)
+        self.assertEqual((e.index, e.labels), ([1, 2], ["BF", "GM"]))
+        self.assertEqual(e.values([1.0, 2.0, 3.0]), [2.0, 3.0])
+        every = parse_emg(self.CHANNELS, 2, None, wire.MAX_EMG_CHANNELS)
+        self.assertEqual(every.labels, ["VL", "BF", "GM"])
+
+    def test_an_unknown_label_a_string_stream_and_too_many_channels_are_refused(self):
+        with self.assertRaisesRegex(ChannelError, "no channel labelled 'RF'; it has: VL, BF, GM"):
+            parse_emg(self.CHANNELS, 1, ["RF"], wire.MAX_EMG_CHANNELS)
+        with self.assertRaisesRegex(ChannelError, "float32 or double64"):
+            parse_emg(self.CHANNELS, 3, None, wire.MAX_EMG_CHANNELS)
+        with self.assertRaisesRegex(ChannelError, "at most 2: pass --emg-channels"):
+            parse_emg(self.CHANNELS, 1, None, 2)
+
+    def test_chunks_become_frames_cut_where_samples_are_missing(self):
+        e = EmgInput.__new__(EmgInput)
+        sent = []
+
+        class Port:
+            def send(self, frame):
+                sent.append(frame.copy())
+
+        # A 1 kHz stream: one chunk of 20 samples, then one whose first sample is 3 late.
+        stamps = [k * 1e-3 for k in range(20)] + [k * 1e-3 for k in range(23, 26)]
+        samples = [[float(k), -float(k)] for k in range(len(stamps))]
+        info = FakeInfo()
+        info.nominal_srate = lambda: 1000.0
+        _Input.__init__(e, FakeInlet([(samples[:20], stamps[:20]), (samples[20:], stamps[20:])]), info, "emg")
+        e.channels = parse_emg([Channel(label="a"), Channel(label="b")], 1, None, 16)
+        e.labels = e.channels.labels
+        e.port, e.frame, e.frames = Port(), None, 0
+        self.assertEqual(e.poll() + e.poll(), 23)
+        self.assertEqual([(f.seq, f.sample_count) for f in sent], [(0, 16), (16, 4), (23, 3)])
+        self.assertEqual({f.channels_id for f in sent}, {wire.emg_channels_id(["a", "b"])})
+        self.assertEqual(list(sent[1].signal_v[0])[:2], [16.0, -16.0])
+        self.assertEqual(sent[2].t_ns[0] - sent[1].t_ns[3], 4_000_000)
 
 
 if __name__ == "__main__":

@@ -31,11 +31,17 @@ def _parser() -> argparse.ArgumentParser:
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument("--prefix", default=DEFAULT_PREFIX, help="genu domain prefix")
     sub = p.add_subparsers(dest="command", required=True)
-    i = sub.add_parser("in", parents=[common], help="LSL mocap and force streams → P/markers, P/force_plates")
+    i = sub.add_parser("in", parents=[common], help="LSL mocap, force and EMG streams → P/markers, P/force_plates, P/emg")
     i.add_argument("--markers", default="type=Mocap", metavar="QUERY",
                    help="the marker stream: name=…, type=…, source_id=… or a name; 'none' for no markers")
     i.add_argument("--forces", default="type=Force", metavar="QUERY",
                    help="the force stream, as --markers; 'none' for no plates")
+    i.add_argument("--emg", default="none", metavar="QUERY",
+                   help="the EMG stream (float32 or double64 channels), as --markers, e.g. type=EMG; "
+                        "default none")
+    i.add_argument("--emg-channels", type=lambda t: [c for c in t.split(",") if c], metavar="A,B,…",
+                   help="the EMG channels to publish, by label, in genud's [emg.muscles] (alphabetical) "
+                        "order (default: every channel in the stream's order)")
     i.add_argument("--up", choices=("z", "y"), default="z",
                    help="the lab's up axis in the streams (y: Motive's default); genu's lab is Z up")
     i.add_argument("--marker-unit", metavar="UNIT",
@@ -56,9 +62,9 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _run_in(session: Session, a) -> list:
-    from .bridge_in import ForceInput, MarkerInput
+    from .bridge_in import EmgInput, ForceInput, MarkerInput
 
-    wanted = {"markers": a.markers, "forces": a.forces}
+    wanted = {"markers": a.markers, "forces": a.forces, "emg": a.emg}
     inputs = {}
     refused = {}
     while len(inputs) < sum(q != "none" for q in wanted.values()):
@@ -75,6 +81,8 @@ def _run_in(session: Session, a) -> list:
                 inlet, full = open_inlet(info)
                 if what == "markers":
                     inputs[what] = MarkerInput(session, inlet, full, a.up, a.marker_unit)
+                elif what == "emg":
+                    inputs[what] = EmgInput(session, inlet, full, a.emg_channels)
                 else:
                     inputs[what] = ForceInput(session, inlet, full, a.up, a.force_on,
                                               dict(a.plate_origin), a.surface_z_m)

@@ -1,5 +1,5 @@
-"""``genu lsl in``: an LSL marker stream becomes ``P/markers`` (names on ``P/marker_layout``)
-and an LSL force stream becomes ``P/force_plates``.
+"""``genu lsl in``: an LSL marker stream becomes ``P/markers`` (names on ``P/marker_layout``),
+an LSL force stream becomes ``P/force_plates`` and an LSL EMG stream ``P/emg``.
 
 LSL carries no sequence numbers, so the bridge numbers samples itself; where a stream with a
 nominal rate skips time stamps, the seq skips too, and genud sees the loss as the gap it is.
@@ -15,12 +15,13 @@ import time
 from typing import List, Optional
 
 from .. import wire
-from ..ports import FORCE_PLATES, MARKER_LAYOUT, MARKERS, Session
+from ..ports import EMG, FORCE_PLATES, MARKER_LAYOUT, MARKERS, Session
 from .channels import (
     ChannelError,
     MarkerChannels,
     PlateChannels,
     cop_from_moments,
+    parse_emg,
     parse_forces,
     parse_markers,
     to_z_up,
@@ -205,3 +206,56 @@ class ForceInput(_Input):
             self.samples += 1
             self.latency.add(monotonic_ns() - t_ns)
         return len(samples)
+
+
+class EmgInput(_Input):
+    """An EMG stream → ``P/emg``: each chunk's samples, on the plates' clock, in frames of up
+    to ``EMG_FRAME_SAMPLES``; a frame goes out when full, where samples are missing by time
+    stamp (the next starts at the later seq), and at the end of every chunk."""
+
+    def __init__(self, session: Session, inlet, info, wanted: Optional[List[str]]):
+        super().__init__(inlet, info, "emg")
+        self.channels = parse_emg(
+            channels_of(info),
+            info.channel_format(),
+            wanted,
+            wire.MAX_EMG_CHANNELS,
+            stream=describe(info),
+        )
+        self.labels: Optional[List[str]] = self.channels.labels
+        if any(not label for label in self.labels):
+            # Unlabelled channels: frames name none, and genud checks only their count.
+            self.labels = None
+        elif self.labels != sorted(self.labels):
+            log(
+                "emg: channels " + ", ".join(self.labels) + " are not in alphabetical order, "
+                "the order genud numbers [emg.muscles] in: genud refuses these frames unless "
+                "--emg-channels lists them as [emg.muscles] does"
+            )
+        self.port = session.publisher(EMG)
+        self.frame: Optional[wire.EmgFrame] = None
+        self.frames = 0
+
+    def _flush(self) -> None:
+        if self.frame is not None and self.frame.sample_count > 0:
+            self.port.send(self.frame)
+            self.frames += 1
+        self.frame = None
+
+    def poll(self) -> int:
+        samples, stamps = self.pull()
+        for sample, stamp in zip(samples, stamps):
+            t_ns = self.t_ns(stamp)
+            seq = self.numbering.next(t_ns)
+            if self.frame is not None and (self.frame.is_full() or seq != self.frame.next_seq()):
+                self._flush()
+            if self.frame is None:
+                self.frame = wire.EmgFrame.starting(seq, self.labels, len(self.channels.index))
+            self.frame.push(t_ns, self.channels.values(sample))
+            self.samples += 1
+            self.latency.add(monotonic_ns() - t_ns)
+        self._flush()
+        return len(samples)
+
+    def summary(self) -> str:
+        return super().summary() + f"; {self.frames} P/emg frames"

@@ -342,3 +342,61 @@ def to_z_up(v, up: str):
         return tuple(v)
     x, y, z = v
     return (x, -z, y)
+
+
+@dataclasses.dataclass(frozen=True)
+class EmgChannels:
+    """Which of an EMG stream's channels go onto ``P/emg``, in order, and their labels."""
+
+    index: List[int]
+    labels: List[str]
+
+    def values(self, sample: Sequence[float]) -> List[float]:
+        """The published channels' values of one sample."""
+        return [float(sample[i]) for i in self.index]
+
+
+#: LSL channel formats an EMG stream may have: float32 and double64 (pylsl's cf_ codes 1, 2).
+EMG_FORMATS = {1: "float32", 2: "double64"}
+
+
+def parse_emg(
+    channels: Sequence[Channel],
+    channel_format: int,
+    wanted: Optional[Sequence[str]],
+    max_channels: int,
+    stream: str = "the EMG stream",
+) -> EmgChannels:
+    """The channels of an EMG stream genu publishes: those ``wanted`` names, in that order
+    (genud numbers ``[emg.muscles]`` alphabetically, and checks the labels' id), or every
+    channel in the stream's order. A value is published as the stream gives it: the EMG's
+    normalisation divides any unit out."""
+    if channel_format not in EMG_FORMATS:
+        raise ChannelError(
+            f"{stream}: channel format {channel_format}; an EMG stream must be float32 or "
+            "double64 samples"
+        )
+    labels = [c.label for c in channels]
+    if wanted:
+        index = []
+        for name in wanted:
+            found = [i for i, label in enumerate(labels) if label == name]
+            if len(found) != 1:
+                what = "has no channel" if not found else "has more than one channel"
+                raise ChannelError(
+                    f"{stream} {what} labelled {name!r}; it has: "
+                    + ", ".join(label or f"(unlabelled {i})" for i, label in enumerate(labels))
+                )
+            index.append(found[0])
+        chosen = list(wanted)
+    else:
+        index = list(range(len(labels)))
+        chosen = labels
+    if len(index) > max_channels:
+        raise ChannelError(
+            f"{stream}: {len(index)} channels; P/emg carries at most {max_channels}: pass "
+            "--emg-channels with the labels genud's [emg.muscles] maps"
+        )
+    if not index:
+        raise ChannelError(f"{stream}: no channels")
+    return EmgChannels(index=index, labels=chosen)
