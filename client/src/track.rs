@@ -331,7 +331,7 @@ mod tests {
             .marker_samples(layout)
             .filter_map(|s| match s {
                 ReplayItem::Markers(m) => Some(tracker.on_frame(&m).0),
-                ReplayItem::Trial(_) => None,
+                ReplayItem::Trial(_) | ReplayItem::Emg(_) => None,
             })
             .collect();
         assert_eq!(live.len(), offline.len());
@@ -349,7 +349,7 @@ mod tests {
         // Frames before the names: no pose, one note.
         let standing = rec.marker_samples(layout).find_map(|s| match s {
             ReplayItem::Markers(m) => Some(m),
-            ReplayItem::Trial(_) => None,
+            ReplayItem::Trial(_) | ReplayItem::Emg(_) => None,
         });
         let mut frame = standing.unwrap();
         let (k, note) = tracker.on_frame(&frame);
