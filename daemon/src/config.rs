@@ -62,6 +62,12 @@ pub struct Config {
     /// (`hamstrings`); a name beats its group. Defaults (Lerner 2015): gastrocnemius 1.5,
     /// hamstrings 2, every other muscle 1.
     pub weights: std::collections::BTreeMap<String, f64>,
+    /// `[strength]`: multipliers of each muscle's maximal isometric force F0 by muscle name or
+    /// group, a name beating its group; default 1. What a musculoskeletal model's strength
+    /// scaling does (e.g. knee muscles at 0.6, Modenese 2021's Grand Challenge model): the
+    /// muscle's active and passive force both scale, so at full activation it carries the
+    /// factor × F0 (docs/static-optimisation.md, "Strength").
+    pub strength: std::collections::BTreeMap<String, f64>,
     /// `[ipc]`: domain prefix and wait strategy.
     pub ipc: IpcConfig,
     /// `[estimators]`: presets of the alternative estimators.
@@ -773,6 +779,14 @@ impl Config {
                 ));
             }
         }
+        for (name, f) in &self.strength {
+            if !(f.is_finite() && *f > 0.0 && *f <= 10.0) {
+                return Err(bad(
+                    &format!("strength.{name}"),
+                    format!("must be > 0 and ≤ 10 (a multiple of F0), got {f}"),
+                ));
+            }
+        }
         let eps = self.estimators.envelope_epsilon;
         if !(eps.is_finite() && (0.0..=1.0).contains(&eps)) {
             return Err(bad(
@@ -852,7 +866,7 @@ impl Config {
         Ok(model)
     }
 
-    /// Checks that every `[emg.muscles]` target and `[weights]` name is a muscle or group of
+    /// Checks that every `[emg.muscles]` target and `[weights]` or `[strength]` name is a muscle or group of
     /// `model`. Separate from loading so settings applied later (a trial manifest's
     /// `[weights]`) are checked against the model already loaded; `text` and `origin` are
     /// their source, for the error's line.
@@ -874,8 +888,10 @@ impl Config {
                 ),
             });
         }
-        // A weight for a name the model does not have would be silently ignored: refuse it.
-        for name in self.weights.keys() {
+        // A weight or strength for a name the model does not have would be silently ignored:
+        // refuse it.
+        let named = self.weights.keys().map(|n| ("weights", n));
+        for (table, name) in named.chain(self.strength.keys().map(|n| ("strength", n))) {
             let known = Leg::BOTH.iter().any(|leg| {
                 model
                     .muscles(*leg)
@@ -883,7 +899,7 @@ impl Config {
                     .any(|m| &m.name == name || m.group.name() == name)
             });
             if !known {
-                let key = format!("weights.{name}");
+                let key = format!("{table}.{name}");
                 return Err(ConfigError::Invalid {
                     origin: origin.to_string(),
                     line: line_of_key(text, &key),
@@ -912,13 +928,14 @@ impl Config {
     /// whether they used the same settings.
     pub fn hash(&self) -> u64 {
         let text = format!(
-            "{:?}{:?}{:?}{:?}{:?}{:?}{:?}",
+            "{:?}{:?}{:?}{:?}{:?}{:?}{:?}{:?}",
             self.subject,
             self.signals,
             self.plates,
             self.solver,
             self.estimators,
             self.weights,
+            self.strength,
             self.emg
         );
         text.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {

@@ -22,8 +22,8 @@ use crate::config::{Config, MusclePhysiology, MuscleScalingSource, NO_PHYSIOLOGY
 use crate::contact::{ContactForces, ContactGeometry, split_point_contact};
 use crate::emg::{EmgActivations, MAX_EMG_CHANNELS};
 use crate::muscles::{
-    IliotibialBand, KNEE, LegMuscles, MAX_MUSCLES_PER_LEG, MuscleGroup, MuscleModel, MuscleOutputs,
-    QuadricepsLine, Scaling, SegmentLengths, route_iliotibial_band,
+    IliotibialBand, KNEE, LegMuscles, MAX_MUSCLES_PER_LEG, Muscle, MuscleGroup, MuscleModel,
+    MuscleOutputs, QuadricepsLine, Scaling, SegmentLengths, route_iliotibial_band,
 };
 use crate::qp::clarabel::ClarabelQp;
 use crate::qp::{ActiveSetSolver, MAX_VARS, QpError, QpProblem, QpStatus, Start, WorkingSet};
@@ -302,8 +302,18 @@ pub struct StaticOptimisation {
     envelope_epsilon: f64,
     /// Wᵢ per leg and muscle, the activations' own weights.
     weights: [[f64; MAX_MUSCLES_PER_LEG]; 2],
+    /// `[strength]`'s multiplier of each muscle's F0, per leg (1 where not given).
+    strength_factors: [[f64; MAX_MUSCLES_PER_LEG]; 2],
     emg: Option<EmgTracking>,
     legs: [LegWork; 2],
+}
+
+/// A `[weights]` or `[strength]` entry for `m`: by its name, else by its group.
+fn by_name_or_group(table: &std::collections::BTreeMap<String, f64>, m: &Muscle) -> Option<f64> {
+    table
+        .get(&m.name)
+        .or_else(|| table.get(m.group.name()))
+        .copied()
 }
 
 /// Default static-optimisation weight of a muscle group (Lerner et al. 2015: gastrocnemii 1.5,
@@ -362,14 +372,13 @@ impl StaticOptimisation {
             row_count += 1;
         }
         let mut weights = [[1.0; MAX_MUSCLES_PER_LEG]; 2];
+        let mut strength_factors = [[1.0; MAX_MUSCLES_PER_LEG]; 2];
         for leg in Leg::BOTH {
             for (i, m) in model.muscles(leg).iter().enumerate() {
-                weights[leg.index()][i] = cfg
-                    .weights
-                    .get(&m.name)
-                    .or_else(|| cfg.weights.get(m.group.name()))
-                    .copied()
-                    .unwrap_or_else(|| default_weight(m.group));
+                weights[leg.index()][i] =
+                    by_name_or_group(&cfg.weights, m).unwrap_or_else(|| default_weight(m.group));
+                strength_factors[leg.index()][i] =
+                    by_name_or_group(&cfg.strength, m).unwrap_or(1.0);
             }
         }
         let scaling = Leg::BOTH.map(|leg| {
@@ -443,6 +452,7 @@ impl StaticOptimisation {
             physiology,
             envelope_epsilon: cfg.estimators.envelope_epsilon,
             weights,
+            strength_factors,
             emg: EmgTracking::from_config(cfg, &model),
             model,
         })
@@ -516,6 +526,11 @@ impl StaticOptimisation {
         };
         if self.iliotibial_band == IliotibialBand::TflAndUpperGluteusMaximus {
             route_iliotibial_band(self.model.muscles(leg), out);
+        }
+        // `[strength]` scales F0 itself, so the active and the passive force follow it.
+        let factors = &self.strength_factors[leg.index()];
+        for (s, f) in out.states[..out.count].iter_mut().zip(factors) {
+            s.max_isometric_force_n *= f;
         }
         w.strengths.update(
             self.physiology,
@@ -1098,6 +1113,39 @@ mod tests {
     fn med_gas(so: &StaticOptimisation) -> usize {
         let model = so.model();
         emg_muscles(model, Leg::Right, "med_gas").next().unwrap()
+    }
+
+    #[test]
+    fn strength_scales_its_muscles_columns_and_no_other() {
+        let (mut plain, geometry) = setup();
+        let mut cfg = Config::default();
+        cfg.strength.insert("gastrocnemius".into(), 0.5);
+        cfg.strength.insert("vas_lat_r".into(), 2.0);
+        cfg.strength.insert("quadriceps".into(), 0.8);
+        let mut scaled = StaticOptimisation::new(&cfg, MuscleModel::embedded().unwrap()).unwrap();
+        let load = stance_load(-10.0);
+        plain.fill_problem(Leg::Right, &load, &geometry);
+        scaled.fill_problem(Leg::Right, &load, &geometry);
+        let muscles = plain.model().muscles(Leg::Right);
+        let (a, b) = (plain.problem(Leg::Right), scaled.problem(Leg::Right));
+        for (i, m) in muscles.iter().enumerate() {
+            // A name beats its group.
+            let factor = match (m.name.as_str(), m.group) {
+                ("vas_lat_r", _) => 2.0,
+                (_, MuscleGroup::Quadriceps) => 0.8,
+                (_, MuscleGroup::Gastrocnemius) => 0.5,
+                _ => 1.0,
+            };
+            let rows = (0..plain.row_count).map(|k| (a.eq_row(k)[i], b.eq_row(k)[i]));
+            let compartments = (0..2).map(|r| (a.in_row(r)[i], b.in_row(r)[i]));
+            for (before, after) in rows.chain(compartments) {
+                assert!(
+                    (after - factor * before).abs() <= 1e-12 * before.abs(),
+                    "{}: {before} → {after}, factor {factor}",
+                    m.name
+                );
+            }
+        }
     }
 
     #[test]
