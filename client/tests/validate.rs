@@ -180,9 +180,18 @@ fn in_vivo_dir() -> Option<PathBuf> {
 /// The left leg of `manifest` (in data/in-vivo-PS/) validated against `trial`'s in-vivo
 /// forces, every row printed.
 fn validate_in_vivo(dir: &Path, manifest: &str, trial: &str) -> validation::Validation {
+    validate_in_vivo_with(Config::default(), dir, manifest, trial)
+}
+
+/// [`validate_in_vivo`] with `cfg` under the manifest's settings.
+fn validate_in_vivo_with(
+    mut cfg: Config,
+    dir: &Path,
+    manifest: &str,
+    trial: &str,
+) -> validation::Validation {
     let path = common::data(&format!("in-vivo-PS/{manifest}.toml"));
     let recording = Recording::load_from(&path, Some(dir)).unwrap();
-    let mut cfg = Config::default();
     recording.manifest.apply_to(&mut cfg);
     let a = analysis::analyze(&cfg, &recording).unwrap();
     let csv = dir.join(format!("PS_ngait_og_{trial}_invivo.csv"));
@@ -248,5 +257,14 @@ fn the_in_vivo_trials_validate() {
             total(&informed),
             total(&plain)
         );
+        // data/in-vivo-PS/held-back.toml (the iliotibial band, the knee muscles at 0.6) lowers
+        // every compartment's error (docs/validation.md: medial 514 / 675 → 224 / 436 N,
+        // lateral 381 / 383 → 369 / 350 N, total 339 / 478 → 217 / 356 N).
+        let held_back = Config::from_file(&common::data("in-vivo-PS/held-back.toml")).unwrap();
+        let tuned = validate_in_vivo_with(held_back, &dir, trial, trial);
+        let rms = |v: &validation::Validation, c: usize| v.estimators[0].1[c].rms_n;
+        assert!(rms(&tuned, 0) < rms(&plain, 0) - 150.0, "{trial} medial");
+        assert!(rms(&tuned, 1) < rms(&plain, 1), "{trial} lateral");
+        assert!(rms(&tuned, 2) < rms(&plain, 2) - 100.0, "{trial} total");
     }
 }
