@@ -5,6 +5,7 @@
 
 mod common;
 
+use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -220,7 +221,9 @@ fn validate_in_vivo(dir: &Path, manifest: &str, trial: &str) -> validation::Vali
 #[test]
 fn the_in_vivo_trials_validate() {
     let Some(dir) = in_vivo_dir() else {
-        eprintln!(
+        // Straight to stderr, past the test harness's capture, so `cargo test` shows it.
+        let _ = writeln!(
+            std::io::stderr(),
             "the_in_vivo_trials_validate: not run: the Grand Challenge files \
              (data/in-vivo-PS/README.md) are not beside this checkout"
         );

@@ -88,7 +88,7 @@ impl Browser {
         let exe = find_chromium().unwrap_or_else(|| {
             panic!(
                 "headless Chromium not found (looked for $GENU_CHROMIUM, chromium, \
-                 chromium-browser): apt-get install chromium"
+                 chromium-browser): run scripts/test, or: apt-get install chromium"
             )
         });
         let dir = TempDir::new("chromium");

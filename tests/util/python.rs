@@ -1,12 +1,12 @@
 //! The Python interpreter the Python tests run, with the repository's `python/` package.
 //!
-//! The interpreter is `GENU_PYTHON` when set, else the repository's `.venv` (which `.ci/run`
+//! The interpreter is `GENU_PYTHON` when set, else the repository's `.venv` (which `scripts/test`
 //! makes). It must have iceoryx2 0.10.0; without one the tests fail, saying how to make it,
 //! rather than pass without having run.
 //!
 //! The package under test is the working tree's `python/`, put first on `PYTHONPATH`, not a
 //! copy `pip install ./python` made in the venv: that copy is a snapshot of the day it was
-//! installed, and a test of it would pass on stale code after `python/` changed. (`.ci/run`
+//! installed, and a test of it would pass on stale code after `python/` changed. (`scripts/test`
 //! still installs it, which is what proves `pip install ./python` works.)
 
 use std::path::{Path, PathBuf};
@@ -16,9 +16,8 @@ use std::sync::OnceLock;
 use super::Proc;
 
 /// How to make an interpreter the tests accept (one line, in every failure).
-const HOW_TO: &str = "make the repository's venv with `python3 -m venv .venv && .venv/bin/pip \
-     install iceoryx2==0.10.0 pylsl ./python` (as .ci/run does), or set GENU_PYTHON to a \
-     python that has iceoryx2 0.10.0";
+const HOW_TO: &str = "run scripts/test, or: python3 -m venv .venv && .venv/bin/pip install \
+     iceoryx2==0.10.0 pylsl ./python (or set GENU_PYTHON to a python that has them)";
 
 /// The checked interpreter and the package directory it imports `genu` from.
 pub struct Python {
