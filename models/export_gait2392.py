@@ -4,7 +4,7 @@
 What it computes
 ----------------
 For every muscle of both legs of the OpenSim gait2392 model (the back/trunk muscles are
-skipped) it writes, into one JSON file (format ``genu-muscle-model/2``, README, Configuration):
+skipped) it writes, into one JSON file (format ``genu-muscle-model/2``, docs/configuration.md):
 
 * ``max_isometric_force_n`` (F0), read from the model;
 * ``crosses``: which of genu's five coordinates (hip_flexion, hip_adduction, hip_rotation,

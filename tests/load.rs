@@ -7,7 +7,7 @@
 //! must hold is the longest its process can be kept off a core; the test asks for no loss
 //! where that is bounded by the queue. Its own test binary, so nothing else runs beside it, and it runs
 //! the release binaries: the claim is the product's, and a debug publisher cannot keep 10 kHz.
-//! The 60 s run is a benchmark (README, Performance), not a test.
+//! The 60 s run is a benchmark (docs/performance.md), not a test.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 

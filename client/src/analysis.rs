@@ -1,5 +1,5 @@
 //! Offline analysis: the same pipeline genud runs live, over a loaded recording, with results
-//! on the recording's own time axis (README, Command line), so they line up with OpenSim's.
+//! on the recording's own time axis (docs/cli.md), so they line up with OpenSim's.
 //!
 //! Owns running the pipeline over a sample list and writing `frames.csv`, `steps.csv` and
 //! `frames.sto`. Pure apart from the writers it is handed.

@@ -1,4 +1,4 @@
-//! The clap types of every `genu` verb (README, Command line). Parsing only; each verb resolves its own
+//! The clap types of every `genu` verb (docs/cli.md). Parsing only; each verb resolves its own
 //! raw arguments into settings in `command/<verb>.rs`.
 
 use std::path::PathBuf;

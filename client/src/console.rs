@@ -126,7 +126,7 @@ impl ConsoleView {
     }
 }
 
-/// The estimator genud runs, as the README names it.
+/// The estimator genud runs, as docs/cli.md names it.
 const ESTIMATOR: &str = "static optimisation, point contact";
 
 /// The scale under the current step spans this share of baseline, %.

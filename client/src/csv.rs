@@ -1,4 +1,4 @@
-//! The CSV formats of README, Command line: `frames.csv` (one row per leg per knee-load frame) and
+//! The CSV formats of docs/cli.md: `frames.csv` (one row per leg per knee-load frame) and
 //! `steps.csv` (one row per stance). `genu record` and `genu analyze` both write them here,
 //! so a recording and an offline analysis of the same trial can be diffed directly.
 //!
@@ -12,10 +12,10 @@ use std::str::FromStr;
 
 use genu_schemas::{KneeLoadFrame, Leg, StepEvent};
 
-/// `frames.csv` columns (README, Command line), plus `seq` last, so a recording proves its continuity.
+/// `frames.csv` columns (docs/cli.md), plus `seq` last, so a recording proves its continuity.
 pub const FRAME_COLUMNS: &str = "t_s,leg,stance,medial_n,lateral_n,total_n,medial_ext_n,ml_ratio_n,constant_split_n,envelope_min_n,envelope_max_n,kam_nm,kfm_nm,flexion_deg,quality,seq";
 
-/// `steps.csv` columns (README, Command line).
+/// `steps.csv` columns (docs/cli.md).
 pub const STEP_COLUMNS: &str = "leg,step,t_heel_strike_s,t_toe_off_s,peak1_medial_n,t_peak1_s,peak2_medial_n,t_peak2_s,peak_kam_nm,peak_kfm_nm,medial_impulse_ns,peak1_total_n,quality,body_weight_n,peak1_medial_bw,peak2_medial_bw";
 
 /// Writes `# key: value` header lines. Readers skip lines starting with `#`.
@@ -26,7 +26,7 @@ pub fn write_header(out: &mut impl Write, entries: &[(&str, String)]) -> io::Res
     Ok(())
 }
 
-/// One row per computed leg. `t_s` is the caller's choice of time axis (README, Command line).
+/// One row per computed leg. `t_s` is the caller's choice of time axis (docs/cli.md).
 pub fn write_frame(
     out: &mut impl Write,
     frame: &KneeLoadFrame,

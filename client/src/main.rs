@@ -1,4 +1,4 @@
-//! `genu`: the command-line client of the genu daemon (README, Command line). One file per verb under
+//! `genu`: the command-line client of the genu daemon (docs/cli.md). One file per verb under
 //! `command/`; this file only parses arguments and reports errors.
 
 mod cli;

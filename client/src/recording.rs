@@ -1,4 +1,4 @@
-//! Trial manifests (`TRIAL.toml`, README, Command line) and turning a recording into the frame stream
+//! Trial manifests (`TRIAL.toml`, docs/recordings.md) and turning a recording into the frame stream
 //! that replay publishes and `analyze` runs offline.
 //!
 //! Owns: the manifest schema, marker-set presets (`client/markersets/*.toml`, embedded),

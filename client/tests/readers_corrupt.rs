@@ -1,7 +1,7 @@
 //! The trial readers on the real bundled recordings: happy-path numbers checked against what
 //! the files are known to hold, then many deterministic truncations and corruptions of the
 //! same files, each of which must give `Ok` or a clean `Err` naming the file, never a panic
-//! (README, What you can rely on). Runs in CI without a fuzzer; `fuzz/` explores further.
+//! (docs/reliability.md). Runs in CI without a fuzzer; `fuzz/` explores further.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 mod common;

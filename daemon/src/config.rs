@@ -1,4 +1,4 @@
-//! genud's configuration: the TOML schema, every default, and validation (README, Configuration).
+//! genud's configuration: the TOML schema, every default, and validation (docs/configuration.md).
 //!
 //! Owns parsing and checking only. Every field has a default, so an empty file (or none)
 //! is a valid configuration. Unknown keys and out-of-range values are errors that name the
@@ -312,7 +312,7 @@ pub struct SignalsConfig {
     pub grf_cutoff_hz: f64,
     /// Butterworth cutoff for segment poses, Hz; 0 = no filter. Default 35: the force path's
     /// bandwidth, so a pose lags no more than the force it is paired with, and its step
-    /// reaches half way at the first 100 Hz sample (README, Feedback delay).
+    /// reaches half way at the first 100 Hz sample (docs/performance.md, "Feedback delay").
     pub kinematics_cutoff_hz: f64,
     /// Plate sample rate, Hz. Default 0 = estimate from the timestamps.
     pub plate_rate_hz: f64,

@@ -6,7 +6,7 @@
 //! - after [`pipeline::Pipeline::new`], processing a frame never allocates or blocks;
 //! - signs and frames follow docs/conventions.md everywhere.
 //!
-//! The `genud` binary (src/main.rs and src/shell/) is the iceoryx2 shell around it.
+//! The `genud` binary (`src/bin/genud/`) is the iceoryx2 shell around it.
 //!
 //! ```
 //! use genu_daemon::{config::Config, pipeline::Pipeline};

@@ -158,7 +158,7 @@ impl Domain {
     }
 
     /// Panics naming every file this domain left behind. Call it once every process of the
-    /// domain has exited cleanly: a clean exit must leave nothing (README, "Shared memory and
+    /// domain has exited cleanly: a clean exit must leave nothing (docs/reliability.md, "Shared memory and
     /// users").
     pub fn assert_clean(&self) {
         let left = self.leftovers();

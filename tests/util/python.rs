@@ -1,8 +1,8 @@
 //! The Python interpreter the Python tests run, with the repository's `python/` package.
 //!
 //! The interpreter is `GENU_PYTHON` when set, else the repository's `.venv` (which `scripts/test`
-//! makes). It must have iceoryx2 0.10.0; without one the tests fail, saying how to make it,
-//! rather than pass without having run.
+//! makes). It must have iceoryx2 0.10.0 and pylsl (the LSL tests'); without them the tests
+//! fail, saying how to make it, rather than pass without having run.
 //!
 //! The package under test is the working tree's `python/`, put first on `PYTHONPATH`, not a
 //! copy `pip install ./python` made in the venv: that copy is a snapshot of the day it was
@@ -31,7 +31,7 @@ pub fn repo() -> &'static Path {
 }
 
 /// The interpreter, checked once per test process; panics with [`HOW_TO`] when there is none
-/// with iceoryx2 0.10.0, or when `genu` would not be imported from the working tree.
+/// with iceoryx2 0.10.0 and pylsl, or when `genu` would not be imported from the working tree.
 pub fn python() -> &'static Python {
     static PYTHON: OnceLock<Python> = OnceLock::new();
     PYTHON.get_or_init(|| {
@@ -47,7 +47,7 @@ pub fn python() -> &'static Python {
             .command()
             .args([
                 "-c",
-                "import importlib.metadata as m, iceoryx2, genu; \
+                "import importlib.metadata as m, iceoryx2, pylsl, genu; \
                  print(m.version('iceoryx2')); print(genu.__file__)",
             ])
             .output();
@@ -62,7 +62,7 @@ pub fn python() -> &'static Python {
             let why = String::from_utf8_lossy(&out.stderr);
             let why = why.lines().last().unwrap_or("").trim();
             panic!(
-                "{} has no iceoryx2 0.10.0 ({}): {HOW_TO}",
+                "{} has no iceoryx2 0.10.0 and pylsl ({}): {HOW_TO}",
                 py.exe.display(),
                 version.map_or(why.to_string(), |v| format!("it has {v}"))
             );

@@ -13,7 +13,7 @@
 //! - The caller knows the source lab convention of a TRC or MOT file (the trial manifest says
 //!   it); C3D labs are taken to be Z-up already, as Vicon, Qualisys and Motion Analysis write.
 //!
-//! **Failure behaviour** (README, What you can rely on): a truncated, malformed or inconsistent file is an
+//! **Failure behaviour** (docs/reliability.md): a truncated, malformed or inconsistent file is an
 //! [`Err`], never a panic and never a silent loss. Every [`ReadError`] names the file, where in
 //! it (line, byte offset, or column/row of a parsed table) and the field. A C3D file that holds
 //! fewer frames than its header says is an error, not a shorter trial.

@@ -42,7 +42,7 @@
 //!   a dual-feasible "S-pair" (GI's term: x minimises f on the working set's manifold with
 //!   non-negative inequality multipliers), from which the ordinary GI iteration continues. On a
 //!   1 kHz gait stream the working set rarely changes, so a typical warm solve is one
-//!   working-set solve and one feasibility scan (measured in README, Performance).
+//!   working-set solve and one feasibility scan (measured in docs/performance.md).
 //!
 //! # Files, by job
 //!

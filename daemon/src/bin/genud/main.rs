@@ -53,7 +53,7 @@ pub enum ShellError {
 #[derive(Debug, Parser)]
 #[command(name = "genud", version)]
 struct Args {
-    /// TOML configuration file; every key is optional (see README, "Configuration").
+    /// TOML configuration file; every key is optional (see docs/configuration.md).
     #[arg(long, value_name = "FILE")]
     config: Option<PathBuf>,
     /// Domain prefix; overrides [ipc] prefix.
