@@ -4,8 +4,8 @@
 
 #![allow(clippy::unwrap_used)]
 
-use genu_client::replay::TrialSample;
-use genu_client::synthetic::{SyntheticConfig, SyntheticGait};
+use genu_client::formats::stream::TrialSample;
+use genu_client::offline::synthetic::{SyntheticConfig, SyntheticGait};
 use genu_daemon::alloc_count::{self, CountingAllocator};
 use genu_daemon::config::{Config, MusclePhysiology};
 use genu_daemon::pipeline::{EmgFeed, Pipeline};

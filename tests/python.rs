@@ -451,7 +451,7 @@ fn a_python_subscriber_receives_what_genu_record_writes() {
     for (python_rows, record_rows) in received.rows.chunks(2).zip(recorded.rows.chunks(2)) {
         let frame = frame_from_rows(&received, python_rows);
         let mut text = Vec::new();
-        genu_client::csv::write_frame(
+        genu_client::formats::csv::write_frame(
             &mut text,
             &frame,
             frame.t_source_ns as f64 * 1e-9,

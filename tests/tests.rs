@@ -376,8 +376,8 @@ fn bad_config_fails_before_any_port_opens_and_names_key_and_line() {
 
 #[test]
 fn the_same_recording_gives_byte_identical_output() {
-    use genu_client::replay::TrialSample;
-    use genu_client::synthetic::{SyntheticConfig, SyntheticGait};
+    use genu_client::formats::stream::TrialSample;
+    use genu_client::offline::synthetic::{SyntheticConfig, SyntheticGait};
     use genu_daemon::{config::Config, pipeline::Pipeline};
     let run = || {
         let mut p = Pipeline::new(&Config::default()).unwrap();
@@ -694,9 +694,11 @@ fn feedback_puts_thrust_steps_on_target_and_normal_steps_off_it() {
     // The stance open when the first replay ended was interrupted and never scored.
     assert!(text.contains("step not scored (interrupted)"), "{text}");
     // The baseline went to the subject file, and a new session starts from it.
-    let saved = genu_client::feedback::SubjectFile::load(&subject).unwrap();
+    let saved = genu_client::feedback::scoring::SubjectFile::load(&subject).unwrap();
     for leg in saved.baseline {
-        let b = leg.get(genu_client::feedback::Metric::FirstPeak).unwrap();
+        let b = leg
+            .get(genu_client::feedback::scoring::Metric::FirstPeak)
+            .unwrap();
         assert_eq!(b.steps, 10);
     }
     genud.stop();

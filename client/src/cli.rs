@@ -232,7 +232,7 @@ pub struct ValidateArgs {
     #[arg(long, value_name = "out.png")]
     pub plot: Option<PathBuf>,
     /// The PNG's size, px.
-    #[arg(long, value_name = "WxH", default_value = "1400x1400", value_parser = genu_client::report::parse_size)]
+    #[arg(long, value_name = "WxH", default_value = "1400x1400", value_parser = genu_client::offline::report::parse_size)]
     pub size: (u32, u32),
     /// One JSON object on stdout instead of the table (format "genu-validation/1").
     #[arg(long)]
@@ -491,7 +491,7 @@ pub struct ReportArgs {
     #[arg(long, value_name = "report.png")]
     pub out: PathBuf,
     /// Image size, px.
-    #[arg(long, value_name = "WxH", default_value = "1600x1200", value_parser = genu_client::report::parse_size)]
+    #[arg(long, value_name = "WxH", default_value = "1600x1200", value_parser = genu_client::offline::report::parse_size)]
     pub size: (u32, u32),
     #[command(flatten)]
     pub scoring: ScoringArgs,
@@ -558,7 +558,7 @@ pub struct RadiographArgs {
     pub landmarks: PathBuf,
     /// The stance to read the radiograph as; both when absent.
     #[arg(long, value_enum)]
-    pub stance: Option<genu_client::radiograph::Stance>,
+    pub stance: Option<genu_client::offline::radiograph::Stance>,
     /// Which model.
     #[arg(long, value_enum, default_value_t = RadiographModelArg::All)]
     pub model: RadiographModelArg,
@@ -569,7 +569,7 @@ pub struct RadiographArgs {
     #[arg(long, value_name = "out.png")]
     pub plot: Option<PathBuf>,
     /// The PNG's size, px.
-    #[arg(long, value_name = "WxH", default_value = "1800x1300", value_parser = genu_client::report::parse_size)]
+    #[arg(long, value_name = "WxH", default_value = "1800x1300", value_parser = genu_client::offline::report::parse_size)]
     pub size: (u32, u32),
     /// Write the `[subject.knee]` genud and `genu analyze` take (contact offsets from A and B,
     /// plateau tilt as half the hip–knee–ankle angle) to this TOML fragment.

@@ -10,8 +10,8 @@ mod common;
 
 use std::path::PathBuf;
 
-use genu_client::analysis;
-use genu_client::recording::Recording;
+use genu_client::offline::analyze;
+use genu_client::offline::recording::Recording;
 use genu_daemon::config::Config;
 use genu_schemas::{Leg, flags};
 
@@ -54,7 +54,7 @@ fn a_manifests_emg_channel_is_read_calibrated_and_informs_the_solves() {
     let mut cfg = Config::default();
     recording.manifest.apply_to(&mut cfg);
     let model = genu_daemon::muscles::MuscleModel::embedded().unwrap();
-    let (informed, gains) = analysis::analyze_emg(&cfg, model.clone(), &recording).unwrap();
+    let (informed, gains) = analyze::analyze_emg(&cfg, model.clone(), &recording).unwrap();
     let gains = gains.unwrap();
     assert!(gains.converged, "{gains:?}");
     assert!(gains.gain[0] > 0.0 && gains.gain[0] <= 1.0, "{gains:?}");
@@ -62,7 +62,7 @@ fn a_manifests_emg_channel_is_read_calibrated_and_informs_the_solves() {
 
     let mut plain_cfg = cfg.clone();
     plain_cfg.emg.weight = 0.0;
-    let (plain, _) = analysis::analyze_emg(&plain_cfg, model, &recording).unwrap();
+    let (plain, _) = analyze::analyze_emg(&plain_cfg, model, &recording).unwrap();
     assert_eq!(
         informed.frames.len(),
         plain.frames.len(),

@@ -1,4 +1,4 @@
-//! Functional calibration (`genu_client::functional`: SARA knee axis, SCoRE ankle, the knee
+//! Functional calibration (`genu_client::body::joint_centres`: SARA knee axis, SCoRE ankle, the knee
 //! centre on the axis where the hip–ankle line crosses it) against the static calibration of
 //! the same trial, on both bundled recordings: the knee centre, knee flexion against OpenSim
 //! IK (subject01), and each step's KAM and first-peak medial force. Run with `-- --nocapture`
@@ -11,14 +11,15 @@ use common::data;
 
 use std::path::{Path, PathBuf};
 
-use genu_client::analysis::{self, Analysis};
-use genu_client::calibration::Calibration;
-use genu_client::functional::CalibrationMode;
-use genu_client::recording::{
-    Recording, calibrate_functional, load_marker_set, read_static_markers,
-};
-use genu_client::trial::Table;
-use genu_client::trial::mot::read_table;
+use genu_client::body::calibration::Calibration;
+use genu_client::body::joint_centres::CalibrationMode;
+use genu_client::body::marker_calibration::{calibrate_functional, read_static_markers};
+use genu_client::body::marker_sets::load_marker_set;
+use genu_client::formats::trial::Table;
+use genu_client::formats::trial::mot::read_table;
+use genu_client::offline::analysis::Analysis;
+use genu_client::offline::analyze;
+use genu_client::offline::recording::Recording;
 use genu_daemon::config::Config;
 use genu_daemon::mechanics::{LegPoses, Pose, joint_angles};
 use genu_schemas::{Leg, Segment, StepEvent};
@@ -181,7 +182,7 @@ fn flexion_rms_vs_ik_deg(rec: &Recording, leg: Leg, ik: &Table) -> f64 {
 fn analyse(rec: &Recording) -> Analysis {
     let mut cfg = Config::default();
     rec.manifest.apply_to(&mut cfg);
-    analysis::analyze(&cfg, rec).unwrap()
+    analyze::analyze(&cfg, rec).unwrap()
 }
 
 /// One step under both calibrations (the plates decide the stances, so both find the same).
@@ -426,7 +427,7 @@ fn a_walk_with_no_static_trial_and_no_landmarks_is_analysed_with_auto() {
     let text = std::fs::read_to_string(&path)
         .unwrap()
         .replace("\"auto\"", "\"automatic\"");
-    let err = genu_client::recording::Manifest::from_toml(&text, "auto.toml")
+    let err = genu_client::offline::manifest::Manifest::from_toml(&text, "auto.toml")
         .unwrap_err()
         .to_string();
     assert!(

@@ -15,7 +15,7 @@ mod common;
 
 use common::data;
 
-use genu_client::recording::Recording;
+use genu_client::offline::recording::Recording;
 use genu_daemon::mechanics::{Pose, Wrench, knee_moments};
 use genu_schemas::{Leg, Segment};
 use nalgebra::{Matrix3, Vector3};
@@ -299,8 +299,9 @@ fn the_first_medial_peak_with_the_models_knee_frame() {
     // genu's pipeline with each shank pose replaced by the model's knee frame at the same
     // instant (the CSV's rows are the TRC's frames): KAM then is OpenSim's, and the first
     // medial peak shows what the knee-frame definition is worth in contact force.
-    use genu_client::analysis;
-    use genu_client::replay::TrialSample;
+    use genu_client::formats::stream::TrialSample;
+    use genu_client::offline::analysis;
+    use genu_client::offline::analyze;
     use genu_daemon::config::Config;
 
     let rec = Recording::load(&data("opensim-subject01/trial.toml")).unwrap();
@@ -327,7 +328,7 @@ fn the_first_medial_peak_with_the_models_knee_frame() {
             }
         }
     }
-    let ours = analysis::analyze(&cfg, &rec).unwrap();
+    let ours = analyze::analyze(&cfg, &rec).unwrap();
     let theirs = analysis::run(&cfg, model, &samples, rec.time_origin_s).unwrap();
     for leg in Leg::BOTH {
         let step = |a: &analysis::Analysis| *a.steps.iter().find(|s| s.leg == leg as u32).unwrap();

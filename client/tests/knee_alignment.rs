@@ -1,12 +1,12 @@
 //! The standing knee's frontal alignment measured on the bundled static trials
-//! (`genu_client::calibration::static_alignment`, docs/calibration.md "Knee alignment").
+//! (`genu_client::body::calibration::static_alignment`, docs/calibration.md "Knee alignment").
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 mod common;
 
 use common::data;
 
-use genu_client::recording::Recording;
+use genu_client::offline::recording::Recording;
 use genu_schemas::Leg;
 
 fn load(trial: &str) -> Recording {

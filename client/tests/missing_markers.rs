@@ -10,8 +10,8 @@ use common::data;
 
 use std::path::{Path, PathBuf};
 
-use genu_client::recording::Recording;
-use genu_client::trial::{LabConvention, parse_c3d, parse_trc};
+use genu_client::formats::trial::{LabConvention, parse_c3d, parse_trc};
+use genu_client::offline::recording::Recording;
 use genu_schemas::Segment;
 
 /// subject01's walking TRC with marker `label`'s cells rewritten in data rows `rows` (0-based

@@ -5,8 +5,8 @@
 //! into the pipeline. Run with `--nocapture` for the figures in docs/static-optimisation.md.
 #![allow(clippy::unwrap_used)]
 
-use genu_client::replay::TrialSample;
-use genu_client::synthetic::{SyntheticConfig, SyntheticGait};
+use genu_client::formats::stream::TrialSample;
+use genu_client::offline::synthetic::{SyntheticConfig, SyntheticGait};
 use genu_daemon::config::{Config, MusclePhysiology};
 use genu_daemon::pipeline::Pipeline;
 

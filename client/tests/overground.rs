@@ -5,8 +5,8 @@
 //! strike must give one step, of the foot that struck, as long as its stance.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use genu_client::replay::TrialSample;
-use genu_client::synthetic::{SyntheticConfig, SyntheticGait};
+use genu_client::formats::stream::TrialSample;
+use genu_client::offline::synthetic::{SyntheticConfig, SyntheticGait};
 use genu_daemon::config::Config;
 use genu_daemon::pipeline::Pipeline;
 use genu_schemas::{ForcePlateFrame, Leg, PlateReading, StepEvent, flags};

@@ -12,9 +12,10 @@ use common::{correlation, rms};
 
 use std::path::{Path, PathBuf};
 
-use genu_client::analysis;
-use genu_client::recording::{Manifest, Recording};
-use genu_client::trial::{C3dData, read_c3d};
+use genu_client::formats::trial::{C3dData, read_c3d};
+use genu_client::offline::analyze;
+use genu_client::offline::manifest::Manifest;
+use genu_client::offline::recording::Recording;
 use genu_daemon::config::Config;
 use genu_daemon::mechanics::{LegPoses, Pose, joint_angles};
 use genu_schemas::{KinematicsFrame, Leg, Segment};
@@ -149,7 +150,7 @@ fn knee_moments_follow_vicons_over_each_stance() {
     let v = vicon();
     let mut cfg = Config::default();
     rec.manifest.apply_to(&mut cfg);
-    let result = analysis::analyze(&cfg, &rec).unwrap();
+    let result = analyze::analyze(&cfg, &rec).unwrap();
     let t_out: Vec<f64> = result
         .frames
         .iter()
@@ -242,7 +243,7 @@ fn every_foot_strike_is_one_step_of_its_own_leg() {
     let rec = recording();
     let mut cfg = Config::default();
     rec.manifest.apply_to(&mut cfg);
-    let result = analysis::analyze(&cfg, &rec).unwrap();
+    let result = analyze::analyze(&cfg, &rec).unwrap();
     let steps: Vec<(Leg, f64, f64)> = result
         .steps
         .iter()
@@ -343,7 +344,8 @@ fn missing_measurements_and_markers_are_named_with_the_fix() {
 
 #[test]
 fn the_preset_loads_and_names_every_marker() {
-    let set = genu_client::recording::load_marker_set("plug-in-gait", Path::new(".")).unwrap();
+    let set =
+        genu_client::body::marker_sets::load_marker_set("plug-in-gait", Path::new(".")).unwrap();
     let names = set.tracking_marker_names();
     assert_eq!(names.len(), 16, "{names:?}");
     assert_eq!(set.marker_names(), names);
@@ -351,9 +353,10 @@ fn the_preset_loads_and_names_every_marker() {
 
 #[test]
 fn live_tracking_gives_the_poses_the_recording_gives() {
-    use genu_client::recording::{SubjectMeasurements, load_marker_set, read_static_markers};
-    use genu_client::track::{CalibrationSource, Tracker};
-    use genu_client::trial::LabConvention;
+    use genu_client::body::marker_calibration::read_static_markers;
+    use genu_client::body::marker_sets::{SubjectMeasurements, load_marker_set};
+    use genu_client::formats::trial::LabConvention;
+    use genu_client::live::track::{CalibrationSource, Tracker};
     use genu_schemas::{MarkerFrame, MarkerLayout};
 
     let rec = recording();
@@ -394,7 +397,7 @@ fn live_tracking_gives_the_poses_the_recording_gives() {
 
 #[test]
 fn corrupted_model_output_parameters_never_panic() {
-    use genu_client::trial::parse_c3d;
+    use genu_client::formats::trial::parse_c3d;
     // Vicon's static file: its parameter section holds the POINT type lists (ANGLES,
     // TYPE_GROUPS, ANGLE_UNITS) the reader now follows.
     let file = std::fs::read(data("PiG_Calibration3_FF.c3d")).unwrap();
@@ -434,7 +437,7 @@ fn corrupted_model_output_parameters_never_panic() {
 
 #[test]
 fn a_marker_set_file_is_read_strictly_against_its_model() {
-    use genu_client::recording::load_marker_set;
+    use genu_client::body::marker_sets::load_marker_set;
     let dir = std::env::temp_dir().join(format!("genu-pig-set-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let preset = include_str!("../markersets/plug-in-gait.toml");

@@ -7,8 +7,8 @@
 use std::path::PathBuf;
 use std::process::Command;
 
-use genu_client::radiograph::construct::{self, LegShape};
-use genu_client::radiograph::{Model, Radiograph, Side, Stance, evaluate, landmarks};
+use genu_client::offline::radiograph::construct::{self, LegShape};
+use genu_client::offline::radiograph::{Model, Radiograph, Side, Stance, evaluate, landmarks};
 
 fn repo() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
@@ -58,7 +58,7 @@ const PATIENTS: [(&str, Side, f64, f64, f64); 9] = [
 fn example_files() -> Vec<(String, String)> {
     let header = |what: &str| {
         format!(
-            "{what}\nBuilt by genu's leg construction (client/src/radiograph/construct.rs), not read off a radiograph:\n\
+            "{what}\nBuilt by genu's leg construction (client/src/offline/radiograph/construct.rs), not read off a radiograph:\n\
              a typical knee of this size and alignment (data/radiograph/README.md). Regenerate with\n\
              GENU_WRITE_RADIOGRAPH=1 cargo test -p genu-client --test radiograph."
         )
@@ -331,9 +331,12 @@ fn example_files_read_back_to_their_construction() {
         let (dp, dq) = (
             p - built
                 .landmarks
-                .get(genu_client::radiograph::Mark::G)
+                .get(genu_client::offline::radiograph::Mark::G)
                 .unwrap(),
-            q - r.landmarks.get(genu_client::radiograph::Mark::G).unwrap(),
+            q - r
+                .landmarks
+                .get(genu_client::offline::radiograph::Mark::G)
+                .unwrap(),
         );
         assert!((dp - dq).norm() < 5e-5, "{m:?}: {dp:?} vs {dq:?}");
     }
@@ -499,7 +502,7 @@ mapping = "auto"
 
 #[test]
 fn subject_knee_from_the_example_files_is_their_construction() {
-    use genu_client::radiograph::knee;
+    use genu_client::offline::radiograph::knee;
     for (name, _, _, height_m, varus_deg) in PATIENTS {
         let r = landmarks::read(&repo().join(format!("data/radiograph/{name}.toml"))).unwrap();
         let k = knee::measure(&r).unwrap();
@@ -560,7 +563,7 @@ fn subject_knee_file_is_a_manifests_a_subject_files_and_a_configs_subject_knee()
     assert_eq!(subject.knee.as_ref(), Some(&cfg.subject.knee));
     // Appended to a manifest, as `cat knee.toml >> TRIAL.toml` would.
     let manifest = format!("{MANIFEST_HEAD}\n{text}");
-    let m = genu_client::recording::Manifest::from_toml(&manifest, "TRIAL.toml").unwrap();
+    let m = genu_client::offline::manifest::Manifest::from_toml(&manifest, "TRIAL.toml").unwrap();
     assert_eq!(m.subject.knee.as_ref(), Some(&cfg.subject.knee));
     let mut applied = genu_daemon::config::Config::default();
     m.apply_to(&mut applied);

@@ -10,7 +10,7 @@ use common::data;
 
 use std::panic::{AssertUnwindSafe, catch_unwind};
 
-use genu_client::trial::{
+use genu_client::formats::trial::{
     LabConvention, ReadError, Table, grf_from_table, parse_c3d, parse_table, parse_trc, read_c3d,
     read_table, read_trc, write_sto,
 };

@@ -5,7 +5,7 @@
 use std::path::PathBuf;
 use std::process::Command;
 
-use genu_client::csv::{FRAME_COLUMNS, STEP_COLUMNS};
+use genu_client::formats::csv::{FRAME_COLUMNS, STEP_COLUMNS};
 
 /// A fresh directory per test under the system temp dir.
 fn scratch(name: &str) -> PathBuf {

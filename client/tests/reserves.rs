@@ -11,9 +11,9 @@ mod common;
 
 use common::data;
 
-use genu_client::analysis;
-use genu_client::recording::Recording;
-use genu_client::replay::TrialSample;
+use genu_client::formats::stream::TrialSample;
+use genu_client::offline::analyze;
+use genu_client::offline::recording::Recording;
 use genu_daemon::config::Config;
 use genu_daemon::muscles::{COORDINATE_NAMES, LegMuscles, QuadricepsLine, Scaling};
 use genu_daemon::pipeline::Pipeline;
@@ -215,7 +215,7 @@ fn first_peaks(trial: &str, reserve_nm: f64) -> Vec<(u32, f64, u32)> {
     let mut cfg = Config::default();
     rec.manifest.apply_to(&mut cfg);
     cfg.solver.reserve_strength_nm = reserve_nm;
-    let result = analysis::analyze(&cfg, &rec).unwrap();
+    let result = analyze::analyze(&cfg, &rec).unwrap();
     result
         .steps
         .iter()

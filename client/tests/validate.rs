@@ -9,9 +9,10 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use genu_client::analysis::{self, Analysis};
-use genu_client::recording::Recording;
-use genu_client::validation::{
+use genu_client::offline::analysis::Analysis;
+use genu_client::offline::analyze;
+use genu_client::offline::recording::Recording;
+use genu_client::offline::validation::{
     self, Compartment, Estimator, LegCurves, ReferenceSample, ValidationSettings, metrics,
 };
 use genu_daemon::config::Config;
@@ -28,7 +29,7 @@ fn subject01() -> (PathBuf, Analysis) {
     let recording = Recording::load(&manifest).unwrap();
     let mut cfg = Config::default();
     recording.manifest.apply_to(&mut cfg);
-    (manifest, analysis::analyze(&cfg, &recording).unwrap())
+    (manifest, analyze::analyze(&cfg, &recording).unwrap())
 }
 
 /// genu's right-leg primary forces `LAG_FRAMES` frame periods later and offset, sampled
@@ -194,7 +195,7 @@ fn validate_in_vivo_with(
     let path = common::data(&format!("in-vivo-PS/{manifest}.toml"));
     let recording = Recording::load_from(&path, Some(dir)).unwrap();
     recording.manifest.apply_to(&mut cfg);
-    let a = analysis::analyze(&cfg, &recording).unwrap();
+    let a = analyze::analyze(&cfg, &recording).unwrap();
     let csv = dir.join(format!("PS_ngait_og_{trial}_invivo.csv"));
     let reference =
         validation::read_reference(&csv, &validation::ReferenceColumns::default()).unwrap();

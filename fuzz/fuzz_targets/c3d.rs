@@ -2,7 +2,7 @@
 //! self-consistent (one time per frame or sample, every plate on the analog time axis).
 #![no_main]
 
-use genu_client::trial::parse_c3d;
+use genu_client::formats::trial::parse_c3d;
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {

@@ -4,7 +4,7 @@
 
 use std::io::Read;
 
-use genu_client::screen::http::{self, MAX_HEAD_BYTES};
+use genu_client::live::screen::http::{self, MAX_HEAD_BYTES};
 use libfuzzer_sys::fuzz_target;
 
 /// Hands out the input a few bytes at a time, as a socket may; the first byte sets how many.

@@ -7,8 +7,8 @@
 
 use std::sync::OnceLock;
 
-use genu_client::recording::{RawMarkerSet, load_marker_set};
-use genu_client::track::{CalibrationSource, Tracker};
+use genu_client::body::marker_sets::{RawMarkerSet, load_marker_set};
+use genu_client::live::track::{CalibrationSource, Tracker};
 use genu_fuzz::Bytes;
 use genu_schemas::{MAX_MARKERS, MarkerFrame, MarkerLayout};
 use libfuzzer_sys::fuzz_target;

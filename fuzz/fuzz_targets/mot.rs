@@ -2,7 +2,7 @@
 //! naming the file; a table that parses writes back as an STO that parses to the same table.
 #![no_main]
 
-use genu_client::trial::{LabConvention, grf_from_table, parse_table, write_sto};
+use genu_client::formats::trial::{LabConvention, grf_from_table, parse_table, write_sto};
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {

@@ -3,7 +3,7 @@
 //! non-finite force.
 #![no_main]
 
-use genu_client::radiograph::{Model, Stance, evaluate, landmarks};
+use genu_client::offline::radiograph::{Model, Stance, evaluate, landmarks};
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {

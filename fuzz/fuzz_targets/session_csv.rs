@@ -2,8 +2,8 @@
 //! error naming the file, and parsed steps can be summarised.
 #![no_main]
 
-use genu_client::feedback::Metric;
-use genu_client::report::{self, ReportSettings};
+use genu_client::feedback::scoring::Metric;
+use genu_client::offline::report::{self, ReportSettings};
 use libfuzzer_sys::fuzz_target;
 
 const PATH: &str = "<fuzz>.csv";

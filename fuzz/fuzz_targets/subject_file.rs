@@ -2,7 +2,7 @@
 //! a subject file writes as TOML that reads back to the same file.
 #![no_main]
 
-use genu_client::feedback::SubjectFile;
+use genu_client::feedback::scoring::SubjectFile;
 use libfuzzer_sys::fuzz_target;
 
 const PATH: &str = "<fuzz>.toml";

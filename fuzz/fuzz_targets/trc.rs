@@ -2,7 +2,7 @@
 //! self-consistent (one time per frame, one position per marker).
 #![no_main]
 
-use genu_client::trial::{LabConvention, parse_trc};
+use genu_client::formats::trial::{LabConvention, parse_trc};
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {

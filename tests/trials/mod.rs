@@ -4,11 +4,11 @@
 
 use std::path::{Path, PathBuf};
 
-use genu_client::analysis;
-use genu_client::recording::Recording;
-use genu_client::replay::TrialSample;
-use genu_client::trial::Table;
-use genu_client::trial::mot::{parse_table, read_table, write_sto};
+use genu_client::formats::stream::TrialSample;
+use genu_client::formats::trial::Table;
+use genu_client::formats::trial::mot::{parse_table, read_table, write_sto};
+use genu_client::offline::analyze;
+use genu_client::offline::recording::Recording;
 use genu_daemon::config::Config;
 use genu_daemon::mechanics::{LegPoses, Pose, joint_angles};
 use genu_schemas::{Leg, Segment};
@@ -122,7 +122,7 @@ fn subject01_stance_knee_flexion_moment_follows_opensim_id() {
     let mut cfg = Config::default();
     let rec = Recording::load(&data("opensim-subject01/trial.toml")).unwrap();
     rec.manifest.apply_to(&mut cfg);
-    let result = analysis::analyze(&cfg, &rec).unwrap();
+    let result = analyze::analyze(&cfg, &rec).unwrap();
     let id = read_table(&data("opensim-subject01/subject01_walk1_id.sto")).unwrap();
     let id_t = column(&id, "time");
     let id_knee = column(&id, "knee_angle_r_moment");
@@ -181,7 +181,7 @@ fn analyze_writes_an_sto_its_own_reader_reads_back() {
     let mut cfg = Config::default();
     let rec = Recording::load(&data("opensim-subject01/trial.toml")).unwrap();
     rec.manifest.apply_to(&mut cfg);
-    let result = analysis::analyze(&cfg, &rec).unwrap();
+    let result = analyze::analyze(&cfg, &rec).unwrap();
     let table = result.sto_table();
     let mut bytes = Vec::new();
     write_sto(&mut bytes, &table).unwrap();
@@ -198,7 +198,7 @@ fn subject01_right_stance_loads_are_physiological() {
     let mut cfg = Config::default();
     let rec = Recording::load(&data("opensim-subject01/trial.toml")).unwrap();
     rec.manifest.apply_to(&mut cfg);
-    let result = analysis::analyze(&cfg, &rec).unwrap();
+    let result = analyze::analyze(&cfg, &rec).unwrap();
     let bw = cfg.body_weight_n();
     let right: Vec<_> = result
         .steps
@@ -249,7 +249,7 @@ fn moving_the_contact_points_medially_lowers_the_first_peak_by_ftot_over_d() {
         rec.manifest.apply_to(&mut cfg);
         cfg.subject.knee.medial_offset_mm = medial_mm;
         cfg.subject.knee.lateral_offset_mm = lateral_mm;
-        let result = analysis::analyze(&cfg, &rec).unwrap();
+        let result = analyze::analyze(&cfg, &rec).unwrap();
         let step = *result
             .steps
             .iter()
@@ -376,7 +376,7 @@ fn the_warm_envelope_stays_inside_the_exact_one_and_meets_it_when_not_flagged() 
 fn the_default_pose_conditioning_keeps_the_peaks_of_zero_lag_processing() {
     // Against the same trial filtered forwards and backwards (no lag), the default's peaks
     // stay within 1 %; a 15 Hz pose filter lags the force path and lifts the first peaks.
-    use genu_client::conditioning::compare;
+    use genu_client::bench::conditioning::compare;
 
     let rec = Recording::load(&data("vicon-walking/trial.toml")).unwrap();
     let mut cfg = Config::default();

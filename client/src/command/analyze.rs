@@ -5,8 +5,8 @@ use std::io::{BufWriter, Write};
 
 use anyhow::Context;
 
-use genu_client::emg_gains::EmgGains;
-use genu_client::trial::mot::write_sto;
+use genu_client::formats::trial::mot::write_sto;
+use genu_client::offline::emg_gains::EmgGains;
 use genu_schemas::{Leg, flags};
 
 use crate::cli::AnalyzeArgs;

@@ -18,10 +18,11 @@ use std::time::Instant;
 
 use anyhow::Context;
 
-use genu_client::analysis::{self, Input};
-use genu_client::emg_gains;
-use genu_client::recording::Recording;
-use genu_client::replay::TrialSample;
+use genu_client::formats::stream::TrialSample;
+use genu_client::formats::stream::{self, Input};
+use genu_client::offline::analyze;
+use genu_client::offline::emg_gains;
+use genu_client::offline::recording::Recording;
 use genu_daemon::pipeline::Pipeline;
 use genu_daemon::qp::clarabel::ClarabelQp;
 use genu_daemon::qp::{ActiveSetSolver, QpStatus, Start};
@@ -75,7 +76,7 @@ pub fn run(args: BenchQpArgs) -> anyhow::Result<()> {
     )?;
     // With the trial's EMG, the solves are EMG-informed, with the gains calibrated on it.
     let mut emg = Vec::new();
-    if let Some((emg_cfg, samples_emg)) = analysis::emg_ready(&cfg, &model, &recording)? {
+    if let Some((emg_cfg, samples_emg)) = analyze::emg_ready(&cfg, &model, &recording)? {
         let origin = recording.time_origin_s;
         let (_, gains, calibrated) =
             emg_gains::calibrate_and_run(&emg_cfg, &model, &samples, &samples_emg, origin)?;
@@ -101,7 +102,7 @@ pub fn run(args: BenchQpArgs) -> anyhow::Result<()> {
     let mut failures = 0u64;
     let mut envelope_approximate = 0u64;
     let never = &mut || false;
-    for input in analysis::in_order(&samples, &emg) {
+    for input in stream::in_order(&samples, &emg) {
         match input {
             Input::Emg(e) => pipeline.push_emg(e),
             Input::Trial(TrialSample::Kinematics(k)) => pipeline.push_kinematics(k),
@@ -164,7 +165,7 @@ pub fn run(args: BenchQpArgs) -> anyhow::Result<()> {
     for pass in 0..FRAME_PASSES {
         let mut pipeline = Pipeline::with_model(&cfg, model.clone())?;
         let mut k = 0;
-        for input in analysis::in_order(&samples, &emg) {
+        for input in stream::in_order(&samples, &emg) {
             match input {
                 Input::Emg(e) => pipeline.push_emg(e),
                 Input::Trial(TrialSample::Kinematics(f)) => pipeline.push_kinematics(f),

@@ -1,16 +1,16 @@
 //! `genu bench delay`: the feedback delay of a configuration's conditioning
-//! (`genu_client::delay`) and, on a recording, what it costs the step peaks against an
-//! offline zero-lag reference (`genu_client::conditioning`), as a table or one JSON object.
+//! (`genu_client::bench::delay`) and, on a recording, what it costs the step peaks against an
+//! offline zero-lag reference (`genu_client::bench::conditioning`), as a table or one JSON object.
 
 use std::io::Write;
 
 use anyhow::Context;
 
-use genu_client::conditioning::{
+use genu_client::bench::conditioning::{
     self, ConditioningCost, REFERENCE_GRF_CUTOFF_HZ, REFERENCE_POSE_CUTOFF_HZ,
 };
-use genu_client::delay;
-use genu_client::recording::Recording;
+use genu_client::bench::delay;
+use genu_client::offline::recording::Recording;
 
 use crate::cli::BenchDelayArgs;
 

@@ -4,7 +4,7 @@
 //! the first a recorder with the deepest queue, the others displays with shallow ones), and
 //! `genu replay --synthetic` at the rate as the publisher, which stamps each frame with its
 //! scheduled acquisition time and sends it then. Each subscriber measures every frame from
-//! its stamps (`genu_client::latency`); this process watches genud's status and RSS, stops
+//! its stamps (`genu_client::bench::latency`); this process watches genud's status and RSS, stops
 //! everything, and reports.
 //!
 //! The publisher's own lateness (how late a send left against its stamp) is inside the
@@ -19,7 +19,7 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, bail};
 use serde::Serialize;
 
-use genu_client::latency::{LatencySummary, LatencyTally, Percentiles};
+use genu_client::bench::latency::{LatencySummary, LatencyTally, Percentiles};
 use genu_schemas::clock::monotonic_ns;
 use genu_schemas::ports::{IpcError, Session};
 use genu_schemas::services::Topic;

@@ -11,10 +11,11 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
 
-use genu_client::feedback::{FeedbackState, Metric, Verdict};
-use genu_client::recording::Recording;
-use genu_client::replay::{self, Looped, ReplayItem, ReplayPorts};
-use genu_client::synthetic::{SyntheticConfig, SyntheticGait};
+use genu_client::feedback::scoring::{FeedbackState, Metric, Verdict};
+use genu_client::formats::stream::{Looped, ReplayItem};
+use genu_client::live::replay::{self, ReplayPorts};
+use genu_client::offline::recording::Recording;
+use genu_client::offline::synthetic::{SyntheticConfig, SyntheticGait};
 use genu_daemon::config::PlateMapping;
 use genu_daemon::subject::SubjectSettings;
 use genu_schemas::ports::{IpcError, Session};
@@ -123,11 +124,11 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
     let session = Session::open(&prefix, "genu-demo")?;
     let steps = session.inbox::<StepEvent>(16, 0)?;
     // Held for the whole demo; answered once genud has started (its history delivers it).
-    let announcement = genu_client::subject::announce(&session, &subject, "genu demo")?;
-    if announcement.uptake != genu_client::subject::Uptake::InForce {
+    let announcement = genu_client::live::announce::announce(&session, &subject, "genu demo")?;
+    if announcement.uptake != genu_client::live::announce::Uptake::InForce {
         eprintln!(
             "genu demo: {}",
-            genu_client::subject::uptake_line(&announcement)
+            genu_client::live::announce::uptake_line(&announcement)
         );
     }
     let bw = mass_kg * genu_daemon::GRAVITY_M_S2;

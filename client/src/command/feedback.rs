@@ -1,4 +1,4 @@
-//! `genu feedback`: on a terminal, the operator console (`genu_client::console`, drawn with
+//! `genu feedback`: on a terminal, the operator console (`genu_client::live::console`, drawn with
 //! ratatui); otherwise, or with `--plain`, one line per step: the chosen metric against the
 //! leg's baseline, whether the step meets the retraining target, the running success rate,
 //! and why a step was not scored.
@@ -11,15 +11,17 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 
-use genu_client::console::{
+use genu_client::feedback::scoring::{
+    Exclusion, FeedbackState, StepFeedback, SubjectFile, Verdict,
+};
+use genu_client::live::console::{
     self, Action, Connection, ConsoleView, LegsShown, RecentSteps, StepView,
 };
-use genu_client::feedback::{Exclusion, FeedbackState, StepFeedback, SubjectFile, Verdict};
 use genu_schemas::ports::{IpcError, Session};
 use genu_schemas::{DaemonStatus, StepEvent, flags};
 use ratatui::crossterm::event::{self, Event, KeyCode, KeyEventKind, KeyModifiers};
 
-use super::live::{self, StepsLog};
+use super::displays::{self, StepsLog};
 use crate::cli::FeedbackArgs;
 
 /// A feedback line, as `--plain` prints it.
@@ -72,7 +74,7 @@ fn run_plain(args: FeedbackArgs) -> anyhow::Result<()> {
     let session = Session::open(&args.live.prefix, "genu-feedback")?;
     let steps = session.inbox::<StepEvent>(16, 0)?;
     let mut log = StepsLog::create(&args.live, "feedback")?;
-    let (mut state, mut subject) = live::initial_state(&args.live)?;
+    let (mut state, mut subject) = displays::initial_state(&args.live)?;
     let mut stdout = std::io::stdout().lock();
     writeln!(
         stdout,
@@ -97,11 +99,11 @@ fn run_plain(args: FeedbackArgs) -> anyhow::Result<()> {
             if let Some(path) = &args.live.subject
                 && *state.baseline() != had_baseline
             {
-                live::save_subject(path, &mut subject, state.baseline(), None)?;
+                displays::save_subject(path, &mut subject, state.baseline(), None)?;
                 writeln!(stdout, "baseline saved to {}", path.display())?;
             }
         }
-        let done = live::time_is_up(&args.live, started) || session.interrupted();
+        let done = displays::time_is_up(&args.live, started) || session.interrupted();
         if done {
             break;
         }
@@ -137,7 +139,7 @@ impl Console {
             self.message = Some("no subject file: start with --subject FILE to save".into());
             return;
         };
-        let saved = live::save_subject(path, &mut self.subject, self.state.baseline(), None);
+        let saved = displays::save_subject(path, &mut self.subject, self.state.baseline(), None);
         self.message = Some(match saved {
             Ok(()) => format!("baseline saved to {}", path.display()),
             // The session goes on: the therapist can fix the path's directory and press s.
@@ -197,7 +199,7 @@ fn run_console(args: FeedbackArgs) -> anyhow::Result<()> {
     let status = session
         .inbox::<DaemonStatus>(4, 1)
         .context("cannot subscribe to status")?;
-    let (state, subject) = live::initial_state(&args.live)?;
+    let (state, subject) = displays::initial_state(&args.live)?;
     let message = subject
         .as_ref()
         .and(args.live.subject.as_ref())
@@ -270,7 +272,7 @@ fn console_loop(
         terminal
             .draw(|f| console::draw(&view, f))
             .context("drawing the console")?;
-        let done = live::time_is_up(&args.live, started) || session.interrupted();
+        let done = displays::time_is_up(&args.live, started) || session.interrupted();
         if done {
             return Ok(());
         }

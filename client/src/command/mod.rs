@@ -5,8 +5,8 @@ pub mod bench;
 pub mod bench_delay;
 pub mod bench_ipc;
 pub mod demo;
+pub mod displays;
 pub mod feedback;
-pub mod live;
 pub mod lsl;
 pub mod radiograph;
 pub mod record;
@@ -65,7 +65,7 @@ impl LoadedConfig {
 pub struct OfflineTrial {
     pub config: genu_daemon::config::Config,
     pub model: genu_daemon::muscles::MuscleModel,
-    pub recording: genu_client::recording::Recording,
+    pub recording: genu_client::offline::recording::Recording,
 }
 
 impl OfflineTrial {
@@ -80,7 +80,8 @@ impl OfflineTrial {
         let mut cfg = loaded.config;
         // The legs analysed reach the calibration: one that is not may be left uncalibrated.
         let legs: Vec<genu_schemas::Leg> = cfg.legs().collect();
-        let recording = genu_client::recording::Recording::load_for(trial, data_dir, &legs)?;
+        let recording =
+            genu_client::offline::recording::Recording::load_for(trial, data_dir, &legs)?;
         recording.manifest.apply_to(&mut cfg);
         check_manifest_names(&cfg, &model, trial)?;
         for note in &recording.notes {
@@ -94,9 +95,12 @@ impl OfflineTrial {
     }
 
     /// The analysis, with the EMG gains printed when it calibrated any.
-    pub fn analyze(&self, verb: &str) -> anyhow::Result<genu_client::analysis::Analysis> {
-        let (analysis, gains) =
-            genu_client::analysis::analyze_emg(&self.config, self.model.clone(), &self.recording)?;
+    pub fn analyze(&self, verb: &str) -> anyhow::Result<genu_client::offline::analysis::Analysis> {
+        let (analysis, gains) = genu_client::offline::analyze::analyze_emg(
+            &self.config,
+            self.model.clone(),
+            &self.recording,
+        )?;
         if let Some(g) = &gains {
             analyze::print_emg_gains(verb, g);
         }

@@ -3,8 +3,8 @@
 
 use anyhow::Context;
 
-use genu_client::radiograph::models::GravityLine;
-use genu_client::radiograph::{self, Model, ModelResult, Outcome, Radiograph, Stance};
+use genu_client::offline::radiograph::models::GravityLine;
+use genu_client::offline::radiograph::{self, Model, ModelResult, Outcome, Radiograph, Stance};
 
 use crate::cli::{RadiographArgs, RadiographModelArg};
 

@@ -7,7 +7,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 
-use genu_client::csv;
+use genu_client::formats::csv;
 use genu_schemas::ports::{IpcError, Session};
 use genu_schemas::services::Topic;
 use genu_schemas::{KneeLoadFrame, Leg, StepEvent};

@@ -4,9 +4,10 @@ use std::io::IsTerminal;
 
 use anyhow::{Context, bail};
 
-use genu_client::recording::Recording;
-use genu_client::replay::{self, Looped, ReplayItem, ReplayPorts, ReplayStats, TrialSample};
-use genu_client::synthetic::{SyntheticConfig, SyntheticGait};
+use genu_client::formats::stream::{Looped, ReplayItem, TrialSample};
+use genu_client::live::replay::{self, ReplayPorts, ReplayStats};
+use genu_client::offline::recording::Recording;
+use genu_client::offline::synthetic::{SyntheticConfig, SyntheticGait};
 use genu_schemas::ports::{IpcError, Session};
 
 use crate::cli::{ReplayArgs, SyntheticArgs};
@@ -94,14 +95,14 @@ pub fn run(args: ReplayArgs) -> anyhow::Result<()> {
                 recording.manifest.subject.height_m
             );
             // Held until the replay ends: a genud that starts later still learns the subject.
-            let announcement = genu_client::subject::announce(
+            let announcement = genu_client::live::announce::announce(
                 &session,
                 &recording.manifest.subject_settings(),
                 &path.display().to_string(),
             )?;
             eprintln!(
                 "replay: {}",
-                genu_client::subject::uptake_line(&announcement)
+                genu_client::live::announce::uptake_line(&announcement)
             );
             let duration_s = recording
                 .forces

@@ -3,11 +3,11 @@
 
 use anyhow::Context;
 
-use genu_client::feedback::SubjectFile;
-use genu_client::report::{self, ReportSettings};
+use genu_client::feedback::scoring::SubjectFile;
+use genu_client::offline::report::{self, ReportSettings};
 
 use crate::cli::ReportArgs;
-use crate::command::live::metric;
+use crate::command::displays::metric;
 
 pub fn run(args: ReportArgs) -> anyhow::Result<()> {
     let steps = report::read_steps(&args.steps)?;

@@ -1,4 +1,4 @@
-//! `genu screen`: the patient screen. Serves the page (`genu_client::screen`) and keeps every
+//! `genu screen`: the patient screen. Serves the page (`genu_client::live::screen`) and keeps every
 //! connected browser current from genud's knee-load frames and steps.
 //!
 //! This is the imperative shell. The main thread is the IPC thread: it reads the ports, feeds
@@ -13,15 +13,15 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 
-use genu_client::live::{Connection, LegsShown};
-use genu_client::screen::hub::Hub;
-use genu_client::screen::model::Screen;
-use genu_client::screen::server;
+use genu_client::live::display::{Connection, LegsShown};
+use genu_client::live::screen::hub::Hub;
+use genu_client::live::screen::model::Screen;
+use genu_client::live::screen::server;
 use genu_schemas::ports::{IpcError, Session};
 use genu_schemas::services::Topic;
 use genu_schemas::{DaemonStatus, KneeLoadFrame, StepEvent};
 
-use super::live::{self, StepsLog};
+use super::displays::{self, StepsLog};
 use crate::cli::{LegsArg, ScreenArgs};
 
 /// Views per second sent to browsers between steps: smooth for a trace, and a small fraction
@@ -52,7 +52,7 @@ pub fn run(args: ScreenArgs) -> anyhow::Result<()> {
     })?;
     let addr = listener.local_addr().context("the listening address")?;
     // The subject file's baselines are in `state` already; its baseline stances go here.
-    let (state, mut subject) = live::initial_state(&args.live)?;
+    let (state, mut subject) = displays::initial_state(&args.live)?;
     let stance = subject
         .as_ref()
         .map(|f| f.stance.clone())
@@ -111,7 +111,7 @@ pub fn run(args: ScreenArgs) -> anyhow::Result<()> {
             if let Some(path) = &args.live.subject
                 && *screen.feedback().baseline() != had_baseline
             {
-                live::save_subject(
+                displays::save_subject(
                     path,
                     &mut subject,
                     screen.feedback().baseline(),
@@ -128,7 +128,7 @@ pub fn run(args: ScreenArgs) -> anyhow::Result<()> {
             hub.publish(Arc::from(json));
             last_view = Some(Instant::now());
         }
-        if live::time_is_up(&args.live, started) || session.interrupted() {
+        if displays::time_is_up(&args.live, started) || session.interrupted() {
             return Ok(());
         }
         match frames.wait(WAIT) {

@@ -1,4 +1,4 @@
-//! `genu track`: the shell around `genu_client::track::Tracker`. It subscribes to
+//! `genu track`: the shell around `genu_client::live::track::Tracker`. It subscribes to
 //! `P/markers`, `P/marker_layout` and `P/track_control`, publishes one `P/kinematics` frame
 //! per marker frame, and prints each change the tracker reports as one line on stderr.
 //! `genu track --recalibrate` instead sends a recalibration request to the running tracker.
@@ -8,9 +8,10 @@ use std::time::Duration;
 use anyhow::{Context, bail};
 use genu_daemon::subject::SubjectSettings;
 
-use genu_client::recording::{SubjectMeasurements, load_marker_set, read_static_markers};
-use genu_client::track::{CalibrationSource, Tracker};
-use genu_client::trial::LabConvention;
+use genu_client::body::marker_calibration::read_static_markers;
+use genu_client::body::marker_sets::{SubjectMeasurements, load_marker_set};
+use genu_client::formats::trial::LabConvention;
+use genu_client::live::track::{CalibrationSource, Tracker};
 use genu_schemas::clock::monotonic_ns;
 use genu_schemas::ports::{IpcError, Session};
 use genu_schemas::{
@@ -52,9 +53,12 @@ pub fn run(args: TrackArgs) -> anyhow::Result<()> {
     let _announcement = match &args.subject_settings {
         Some(path) => {
             let settings = SubjectSettings::from_file(path)?;
-            let a =
-                genu_client::subject::announce(&session, &settings, &path.display().to_string())?;
-            eprintln!("track: {}", genu_client::subject::uptake_line(&a));
+            let a = genu_client::live::announce::announce(
+                &session,
+                &settings,
+                &path.display().to_string(),
+            )?;
+            eprintln!("track: {}", genu_client::live::announce::uptake_line(&a));
             Some(a)
         }
         None => None,

@@ -4,8 +4,8 @@
 use anyhow::Context;
 use serde_json::{Value, json};
 
-use genu_client::analysis::Analysis;
-use genu_client::validation::{
+use genu_client::offline::analysis::Analysis;
+use genu_client::offline::validation::{
     self, Agreement, Compartment, LegCurves, PeakError, ReferenceColumns, ReferenceSample,
     Validation, ValidationSettings,
 };
