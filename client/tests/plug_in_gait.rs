@@ -8,7 +8,8 @@
 
 mod common;
 
-use common::{correlation, rms};
+use common::rms;
+use genu_client::offline::validation::metrics::pearson;
 
 use std::path::{Path, PathBuf};
 
@@ -202,10 +203,13 @@ fn knee_moments_follow_vicons_over_each_stance() {
         // mass (74 kg) turns them into N·m for the peaks.
         let peak = |x: &[f64]| x.iter().copied().fold(f64::MIN, f64::max);
         let nm = |x: &[f64]| peak(x) * 74.0e-3;
-        let (r_kfm, r_kam) = (correlation(&kfm, &vx), correlation(&kam, &vy));
+        let (r_kfm, r_kam) = (
+            pearson(&kfm, &vx).unwrap_or(f64::NAN),
+            pearson(&kam, &vy).unwrap_or(f64::NAN),
+        );
         let (r_kfm_vicon_axes, r_kam_vicon_axes) = (
-            correlation(&kfm_ankle_axes, &vx),
-            correlation(&kam_ankle_axes, &vy),
+            pearson(&kfm_ankle_axes, &vx).unwrap_or(f64::NAN),
+            pearson(&kam_ankle_axes, &vy).unwrap_or(f64::NAN),
         );
         eprintln!(
             "plug-in-gait plate {} ({} stance, {} frames, quality {quality:#x}):\n  \

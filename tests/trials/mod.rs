@@ -9,6 +9,7 @@ use genu_client::formats::trial::Table;
 use genu_client::formats::trial::mot::{parse_table, read_table, write_sto};
 use genu_client::offline::analyze;
 use genu_client::offline::recording::Recording;
+use genu_client::offline::validation::metrics::pearson;
 use genu_daemon::config::Config;
 use genu_daemon::mechanics::{LegPoses, Pose, joint_angles};
 use genu_schemas::{Leg, Segment};
@@ -35,15 +36,6 @@ fn interp(xs: &[f64], ys: &[f64], x: f64) -> f64 {
 
 fn rms(a: &[f64], b: &[f64]) -> f64 {
     (a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum::<f64>() / a.len() as f64).sqrt()
-}
-
-fn correlation(a: &[f64], b: &[f64]) -> f64 {
-    let n = a.len() as f64;
-    let (ma, mb) = (a.iter().sum::<f64>() / n, b.iter().sum::<f64>() / n);
-    let cov: f64 = a.iter().zip(b).map(|(x, y)| (x - ma) * (y - mb)).sum();
-    let va: f64 = a.iter().map(|x| (x - ma).powi(2)).sum();
-    let vb: f64 = b.iter().map(|y| (y - mb).powi(2)).sum();
-    cov / (va * vb).sqrt()
 }
 
 /// Joint angles (deg) of the published kinematics frames, on the recording's time axis.
@@ -95,7 +87,10 @@ fn subject01_marker_knee_flexion_follows_opensim_ik() {
             .map(|v| -v)
             .collect();
         let knee = ours(&knee);
-        let (knee_rms, knee_r) = (rms(&knee, &ik_knee), correlation(&knee, &ik_knee));
+        let (knee_rms, knee_r) = (
+            rms(&knee, &ik_knee),
+            pearson(&knee, &ik_knee).unwrap_or(f64::NAN),
+        );
         let hip = ours(&hip);
         let ik_hip = column(&ik, &format!("hip_flexion_{sfx}"));
         let ankle = ours(&ankle);
@@ -104,9 +99,9 @@ fn subject01_marker_knee_flexion_follows_opensim_ik() {
             "subject01 {}: knee flexion RMS {knee_rms:.2}° r {knee_r:.3}; hip flexion RMS {:.2}° r {:.3}; ankle RMS {:.2}° r {:.3}",
             leg.name(),
             rms(&hip, &ik_hip),
-            correlation(&hip, &ik_hip),
+            pearson(&hip, &ik_hip).unwrap_or(f64::NAN),
             rms(&ankle, &ik_ankle),
-            correlation(&ankle, &ik_ankle)
+            pearson(&ankle, &ik_ankle).unwrap_or(f64::NAN)
         );
         assert!(
             knee_rms <= 5.0,
@@ -148,7 +143,10 @@ fn subject01_stance_knee_flexion_moment_follows_opensim_id() {
         }
     }
     assert!(ours.len() > 30, "{} stance samples", ours.len());
-    let (rr, e) = (correlation(&ours, &theirs), rms(&ours, &theirs));
+    let (rr, e) = (
+        pearson(&ours, &theirs).unwrap_or(f64::NAN),
+        rms(&ours, &theirs),
+    );
     eprintln!(
         "subject01 right stance: KFM vs ID knee_angle_r_moment r {rr:.3}, RMS {e:.1} N·m (n {})",
         ours.len()

@@ -1065,16 +1065,79 @@ fn calibrate_leg(ctx: &Context<'_>, leg: Leg) -> Result<LegResult, FunctionalErr
     let thigh = cluster(&m.thigh_cluster, "thigh")?;
     let shank = cluster(&m.shank_cluster, "shank")?;
     let foot = cluster(&m.foot_cluster, "foot")?;
-    let two = |a: &Cluster, b: &Cluster| {
-        format!(
-            "{}; {}",
-            names_of(ctx.names, &a.markers),
-            names_of(ctx.names, &b.markers)
-        )
-    };
 
-    // Hip: SCoRE between the marker pelvis frame and the thigh cluster, or the marker
-    // set's model (Harrington 2007, or its given centres).
+    let (hip_thigh_m, hip_pelvis_m, hip_note, score_hip) = leg_hip(ctx, leg, &thigh)?;
+    let (ankle_shank_m, ankle_foot_m, malleoli_shank, ankle_note) =
+        leg_ankle(ctx, leg, &shank, &foot)?;
+    let (thigh_knee, shank_knee, knee_note) =
+        leg_knee(ctx, leg, (&thigh, &shank), hip_thigh_m, ankle_shank_m)?;
+    let knee_shank_m = 0.5 * (shank_knee[0] + shank_knee[1]);
+    // Only the malleoli's midpoint enters the shank frame; without them, a virtual pair
+    // along the knee axis.
+    let (ankle_lat, ankle_med) = malleoli_shank.unwrap_or_else(|| {
+        let d = shank_knee[0] - shank_knee[1];
+        (ankle_shank_m + 0.5 * d, ankle_shank_m - 0.5 * d)
+    });
+
+    let (foot_offset, posture) = foot_offset(
+        ctx,
+        leg,
+        (&shank, &foot),
+        shank_knee,
+        knee_shank_m,
+        ankle_shank_m,
+    )?;
+    // Virtual heel, toe and malleoli in the foot frame that make its heel–toe frame the
+    // foot cluster's own axes, so that the offset above is the whole rotation.
+    let wf = VIRTUAL_HALF_WIDTH_M;
+    let foot_heel_m = ankle_foot_m;
+    let foot_toe_m = ankle_foot_m + Vector3::new(wf, 0.0, 0.0);
+    let foot_ankle_lateral_m = ankle_foot_m + Vector3::new(0.0, 0.0, s * wf);
+    let foot_ankle_medial_m = ankle_foot_m - Vector3::new(0.0, 0.0, s * wf);
+
+    let tag_seg =
+        |seg: &str, what: String| format!("calibration ({}): {side} {seg}: {what}", ctx.tag);
+    let notes = [
+        tag_seg("thigh", format!("{hip_note}; {knee_note}")),
+        tag_seg("shank", format!("{knee_note}; {ankle_note}")),
+        tag_seg(
+            "foot",
+            format!("{ankle_note}; ankle angle 0 in {posture}'s mean posture"),
+        ),
+    ];
+    let landmarks = LegLandmarks {
+        thigh_shape_m: thigh.shape,
+        thigh_knee_lateral_m: thigh_knee[0],
+        thigh_knee_medial_m: thigh_knee[1],
+        shank_shape_m: shank.shape,
+        shank_knee_lateral_m: shank_knee[0],
+        shank_knee_medial_m: shank_knee[1],
+        shank_ankle_lateral_m: ankle_lat,
+        shank_ankle_medial_m: ankle_med,
+        foot_shape_m: foot.shape,
+        foot_ankle_centre_m: ankle_foot_m,
+        foot_heel_m,
+        foot_toe_m,
+        foot_ankle_lateral_m,
+        foot_ankle_medial_m,
+        foot_offset,
+    };
+    Ok(LegResult {
+        landmarks,
+        notes,
+        hip_pelvis_m,
+        score_hip,
+    })
+}
+
+/// A leg's hip centre in the thigh cluster's and the pelvis's frames, and its note: SCoRE
+/// between the marker pelvis frame and the thigh cluster, or the marker set's model
+/// (Harrington 2007, or its given centres). Also says whether SCoRE found it.
+fn leg_hip(
+    ctx: &Context<'_>,
+    leg: Leg,
+    thigh: &Cluster,
+) -> Result<(Vector3<f64>, Vector3<f64>, String, bool), FunctionalError> {
     let hip = if ctx.functional {
         let pairs = paired(&ctx.pelvis_poses, &thigh.motion);
         match score(&pairs, HIP_MIN_OFF_AXIS_RMS_DEG) {
@@ -1121,8 +1184,37 @@ fn calibrate_leg(ctx: &Context<'_>, leg: Leg) -> Result<LegResult, FunctionalErr
         }
     };
 
-    // Ankle: the malleoli where the static trial has them (auto), else SCoRE between the
-    // shank and foot clusters.
+    Ok((
+        hip_thigh_m,
+        hip_pelvis_m,
+        hip_note,
+        matches!(hip, Hip::Score(_)),
+    ))
+}
+
+/// A leg's ankle centre in the shank and foot clusters' frames, the malleoli in the shank's
+/// frame when the static trial has them (auto), and its note; else SCoRE between the shank
+/// and foot clusters.
+#[allow(
+    clippy::type_complexity,
+    reason = "the ankle's four results, named at the one call"
+)]
+fn leg_ankle(
+    ctx: &Context<'_>,
+    leg: Leg,
+    shank: &Cluster,
+    foot: &Cluster,
+) -> Result<
+    (
+        Vector3<f64>,
+        Vector3<f64>,
+        Option<(Vector3<f64>, Vector3<f64>)>,
+        String,
+    ),
+    FunctionalError,
+> {
+    let m = &ctx.set.legs[leg.index()];
+    let side = leg.name();
     let static_malleoli = if ctx.functional {
         None
     } else {
@@ -1152,7 +1244,7 @@ fn calibrate_leg(ctx: &Context<'_>, leg: Leg) -> Result<LegResult, FunctionalErr
                 FunctionalError::Motion {
                     side,
                     joint: Joint::Ankle,
-                    markers: two(&shank, &foot),
+                    markers: two(ctx, shank, foot),
                     reason,
                 }
             })?;
@@ -1171,8 +1263,24 @@ fn calibrate_leg(ctx: &Context<'_>, leg: Leg) -> Result<LegResult, FunctionalErr
         }
     };
 
-    // Knee: the epicondyles where the static trial has them (auto), else the SARA axis
-    // with the centre where the hip–ankle line crosses it.
+    Ok((ankle_shank_m, ankle_foot_m, malleoli_shank, ankle_note))
+}
+
+/// The knee's lateral and medial epicondyles, in one segment's frame, m.
+type Epicondyles = [Vector3<f64>; 2];
+
+/// A leg's knee epicondyles in the thigh's and the shank's frames, and its note: from the
+/// static trial where it has them (auto), else two virtual points on the SARA axis about the
+/// centre where the hip–ankle line crosses it.
+fn leg_knee(
+    ctx: &Context<'_>,
+    leg: Leg,
+    (thigh, shank): (&Cluster, &Cluster),
+    hip_thigh_m: Vector3<f64>,
+    ankle_shank_m: Vector3<f64>,
+) -> Result<(Epicondyles, Epicondyles, String), FunctionalError> {
+    let m = &ctx.set.legs[leg.index()];
+    let (side, s) = (leg.name(), leg.side_sign());
     let static_epicondyles = if ctx.functional {
         None
     } else {
@@ -1196,7 +1304,7 @@ fn calibrate_leg(ctx: &Context<'_>, leg: Leg) -> Result<LegResult, FunctionalErr
             ),
         ),
         None => {
-            let axis = knee_axis(&thigh, &shank, side, || two(&thigh, &shank))?;
+            let axis = knee_axis(thigh, shank, side, || two(ctx, thigh, shank))?;
             // Signed to the subject's right: the pelvis's z (left to right ASIS).
             let axis = axis.signed_toward((0..ctx.motion_frames.len()).filter_map(|f| {
                 Some((
@@ -1213,7 +1321,7 @@ fn calibrate_leg(ctx: &Context<'_>, leg: Leg) -> Result<LegResult, FunctionalErr
             .ok_or_else(|| FunctionalError::Degenerate {
                 segment: format!("{side} thigh"),
                 what: "the hip and ankle centres both on the knee axis",
-                markers: two(&thigh, &shank),
+                markers: two(ctx, thigh, shank),
             })?;
             let (k_thigh, k_shank) = axis.point_at(along);
             let w = s * VIRTUAL_HALF_WIDTH_M;
@@ -1236,17 +1344,22 @@ fn calibrate_leg(ctx: &Context<'_>, leg: Leg) -> Result<LegResult, FunctionalErr
             )
         }
     };
-    let knee_shank_m = 0.5 * (shank_knee[0] + shank_knee[1]);
-    // Only the malleoli's midpoint enters the shank frame; without them, a virtual pair
-    // along the knee axis.
-    let (ankle_lat, ankle_med) = malleoli_shank.unwrap_or_else(|| {
-        let d = shank_knee[0] - shank_knee[1];
-        (ankle_shank_m + 0.5 * d, ankle_shank_m - 0.5 * d)
-    });
+    Ok((thigh_knee, shank_knee, knee_note))
+}
 
-    // The foot's rotation is the shank's, carried by the foot cluster from the reference
-    // posture (the static trial's frames, averaged), as Calibration::from_static's static
-    // offset makes it: ankle angle 0 there.
+/// The foot's rotation offset from the shank's frame, carried by the foot cluster from the
+/// reference posture (the static trial's frames, averaged, else the walking trial's), as
+/// Calibration::from_static's static offset makes it: ankle angle 0 there. Also names the
+/// posture.
+fn foot_offset(
+    ctx: &Context<'_>,
+    leg: Leg,
+    (shank, foot): (&Cluster, &Cluster),
+    shank_knee: [Vector3<f64>; 2],
+    knee_shank_m: Vector3<f64>,
+    ankle_shank_m: Vector3<f64>,
+) -> Result<(Matrix3<f64>, &'static str), FunctionalError> {
+    let (side, s) = (leg.name(), leg.side_sign());
     let shank_frame = |pose: &RigidPose| {
         segment_rotation(
             pose.to_lab(&knee_shank_m) - pose.to_lab(&ankle_shank_m),
@@ -1263,58 +1376,26 @@ fn calibrate_leg(ctx: &Context<'_>, leg: Leg) -> Result<LegResult, FunctionalErr
             .collect();
         (!list.is_empty()).then(|| mean_rotation(list)).flatten()
     };
-    let (foot_offset, posture) = match offsets(ctx.static_frames) {
+    Ok(match offsets(ctx.static_frames) {
         Some(o) => (o, ctx.source),
         None => (
             offsets(ctx.motion_frames).ok_or_else(|| FunctionalError::Degenerate {
                 segment: format!("{side} shank"),
                 what: "the knee and ankle centres coincide, or the knee axis is along the shank",
-                markers: two(&shank, &foot),
+                markers: two(ctx, shank, foot),
             })?,
             "the walking trial",
         ),
-    };
-    // Virtual heel, toe and malleoli in the foot frame that make its heel–toe frame the
-    // foot cluster's own axes, so that the offset above is the whole rotation.
-    let wf = VIRTUAL_HALF_WIDTH_M;
-    let foot_heel_m = ankle_foot_m;
-    let foot_toe_m = ankle_foot_m + Vector3::new(wf, 0.0, 0.0);
-    let foot_ankle_lateral_m = ankle_foot_m + Vector3::new(0.0, 0.0, s * wf);
-    let foot_ankle_medial_m = ankle_foot_m - Vector3::new(0.0, 0.0, s * wf);
-
-    let tag_seg =
-        |seg: &str, what: String| format!("calibration ({}): {side} {seg}: {what}", ctx.tag);
-    let notes = [
-        tag_seg("thigh", format!("{hip_note}; {knee_note}")),
-        tag_seg("shank", format!("{knee_note}; {ankle_note}")),
-        tag_seg(
-            "foot",
-            format!("{ankle_note}; ankle angle 0 in {posture}'s mean posture"),
-        ),
-    ];
-    let landmarks = LegLandmarks {
-        thigh_shape_m: thigh.shape,
-        thigh_knee_lateral_m: thigh_knee[0],
-        thigh_knee_medial_m: thigh_knee[1],
-        shank_shape_m: shank.shape,
-        shank_knee_lateral_m: shank_knee[0],
-        shank_knee_medial_m: shank_knee[1],
-        shank_ankle_lateral_m: ankle_lat,
-        shank_ankle_medial_m: ankle_med,
-        foot_shape_m: foot.shape,
-        foot_ankle_centre_m: ankle_foot_m,
-        foot_heel_m,
-        foot_toe_m,
-        foot_ankle_lateral_m,
-        foot_ankle_medial_m,
-        foot_offset,
-    };
-    Ok(LegResult {
-        landmarks,
-        notes,
-        hip_pelvis_m,
-        score_hip: matches!(hip, Hip::Score(_)),
     })
+}
+
+/// Two clusters' marker names, for an error about the joint between them.
+fn two(ctx: &Context<'_>, a: &Cluster, b: &Cluster) -> String {
+    format!(
+        "{}; {}",
+        names_of(ctx.names, &a.markers),
+        names_of(ctx.names, &b.markers)
+    )
 }
 
 #[cfg(test)]

@@ -72,85 +72,19 @@ pub fn parse_trc(
 
     let (n1, first) = next_header("PathFileType")?;
     if !first.trim_start().starts_with("PathFileType") {
-        return Err(err(
-            n1,
-            "PathFileType",
-            "not a TRC file: the first line does not start with `PathFileType`".into(),
-        ));
+        return Err(not_trc(origin, n1));
     }
-    let (n2, keys_line) = next_header("DataRate")?;
-    let (n3, values_line) = next_header("DataRate")?;
-    let keys = cells(keys_line);
-    let values = cells(values_line);
-    let value_of = |key: &str| -> Result<&str, ReadError> {
-        let i = keys
-            .iter()
-            .position(|k| k.eq_ignore_ascii_case(key))
-            .ok_or_else(|| err(n2, key, format!("header key `{key}` is missing")))?;
-        values
-            .get(i)
-            .copied()
-            .filter(|v| !v.is_empty())
-            .ok_or_else(|| err(n3, key, format!("no value under header key `{key}`")))
-    };
-    let rate_hz: f64 = value_of("DataRate")?
-        .parse()
-        .ok()
-        .filter(|r: &f64| r.is_finite() && *r > 0.0)
-        .ok_or_else(|| err(n3, "DataRate", "not a positive number".into()))?;
-    let count = |key: &str| -> Result<usize, ReadError> {
-        value_of(key)?
-            .parse()
-            .map_err(|_| err(n3, key, "not a non-negative whole number".into()))
-    };
-    let num_frames = count("NumFrames")?;
-    let num_markers = count("NumMarkers")?;
-    let units = value_of("Units")?;
-    let scale = metres_per_unit(units).ok_or_else(|| {
-        err(
-            n3,
-            "Units",
-            format!("unknown units `{units}` (expected mm, cm or m)"),
-        )
-    })?;
+    let keys = next_header("DataRate")?;
+    let values = next_header("DataRate")?;
+    let header = Header::parse(keys, values, origin)?;
+    let names = next_header("Frame#")?;
+    let labels = marker_labels(names, header.num_markers, origin)?;
 
-    // Marker names: each name is followed by two empty cells (its Y and Z columns).
-    let (n4, names_line) = next_header("Frame#")?;
-    let name_cells = cells(names_line);
-    // Capacities come from the data, never from header counts a corrupt file can inflate.
-    let mut labels = Vec::new();
-    for (i, c) in name_cells.iter().enumerate().skip(2) {
-        if c.is_empty() {
-            continue;
-        }
-        if (i - 2) % 3 != 0 {
-            return Err(err(
-                n4,
-                c,
-                format!(
-                    "marker name in cell {} is not aligned to an X column",
-                    i + 1
-                ),
-            ));
-        }
-        labels.push((*c).to_owned());
-    }
-    if labels.len() != num_markers {
-        return Err(err(
-            n4,
-            "NumMarkers",
-            format!(
-                "header says {num_markers} markers but the name line has {}",
-                labels.len()
-            ),
-        ));
-    }
-
-    let width = 2 + 3 * num_markers;
-    let rows_hint = num_frames.min(text.len() / (width.max(2)));
+    let width = 2 + 3 * header.num_markers;
+    let rows_hint = header.num_frames.min(text.len() / (width.max(2)));
     let mut time_s = Vec::with_capacity(rows_hint);
     let mut frames = Vec::with_capacity(rows_hint);
-    let mut last_line = n4;
+    let mut last_line = names.0;
     for (n, line) in lines {
         last_line = n;
         if line.trim().is_empty() {
@@ -162,9 +96,127 @@ pub fn parse_trc(
         {
             continue;
         }
-        if row.len() < width || row[width..].iter().any(|c| !c.is_empty()) {
+        let (t, frame) =
+            header.data_row(&row, n, &labels, time_s.last().copied(), origin, convention)?;
+        time_s.push(t);
+        frames.push(frame);
+        if frames.len() > header.num_frames {
             return Err(err(
                 n,
+                "NumFrames",
+                format!(
+                    "more data rows than the {} frames the header (line {}) says",
+                    header.num_frames, header.line
+                ),
+            ));
+        }
+    }
+    if frames.len() != header.num_frames {
+        return Err(err(
+            last_line,
+            "NumFrames",
+            format!(
+                "header (line {}) says {} frames but the file has {} data rows: truncated?",
+                header.line,
+                header.num_frames,
+                frames.len()
+            ),
+        ));
+    }
+    Ok(MarkerData {
+        rate_hz: header.rate_hz,
+        time_s,
+        labels,
+        frames,
+    })
+}
+
+/// The error for a file whose first line (`line`) is not a TRC header's.
+fn not_trc(origin: &str, line: usize) -> ReadError {
+    ReadError::line(
+        origin,
+        line,
+        "PathFileType",
+        "not a TRC file: the first line does not start with `PathFileType`",
+    )
+}
+
+/// The header values a TRC file's data rows are read by.
+struct Header {
+    /// The line the values are on (1-based), for messages.
+    line: usize,
+    rate_hz: f64,
+    num_frames: usize,
+    num_markers: usize,
+    /// Metres per file unit.
+    scale: f64,
+}
+
+impl Header {
+    /// Reads the header's key line and value line (each with its 1-based line number).
+    fn parse(
+        (n2, keys_line): (usize, &str),
+        (n3, values_line): (usize, &str),
+        origin: &str,
+    ) -> Result<Header, ReadError> {
+        let err = |line: usize, field: &str, msg: String| ReadError::line(origin, line, field, msg);
+        let keys = cells(keys_line);
+        let values = cells(values_line);
+        let value_of = |key: &str| -> Result<&str, ReadError> {
+            let i = keys
+                .iter()
+                .position(|k| k.eq_ignore_ascii_case(key))
+                .ok_or_else(|| err(n2, key, format!("header key `{key}` is missing")))?;
+            values
+                .get(i)
+                .copied()
+                .filter(|v| !v.is_empty())
+                .ok_or_else(|| err(n3, key, format!("no value under header key `{key}`")))
+        };
+        let rate_hz: f64 = value_of("DataRate")?
+            .parse()
+            .ok()
+            .filter(|r: &f64| r.is_finite() && *r > 0.0)
+            .ok_or_else(|| err(n3, "DataRate", "not a positive number".into()))?;
+        let count = |key: &str| -> Result<usize, ReadError> {
+            value_of(key)?
+                .parse()
+                .map_err(|_| err(n3, key, "not a non-negative whole number".into()))
+        };
+        let num_frames = count("NumFrames")?;
+        let num_markers = count("NumMarkers")?;
+        let units = value_of("Units")?;
+        let scale = metres_per_unit(units).ok_or_else(|| {
+            err(
+                n3,
+                "Units",
+                format!("unknown units `{units}` (expected mm, cm or m)"),
+            )
+        })?;
+        Ok(Header {
+            line: n3,
+            rate_hz,
+            num_frames,
+            num_markers,
+            scale,
+        })
+    }
+
+    /// One data row (line `n`): its time, after `previous`, and each marker in genu's lab
+    /// frame, NaN where missing.
+    fn data_row(
+        &self,
+        row: &[&str],
+        n: usize,
+        labels: &[String],
+        previous: Option<f64>,
+        origin: &str,
+        convention: LabConvention,
+    ) -> Result<(f64, Vec<[f64; 3]>), ReadError> {
+        let err = |field: &str, msg: String| ReadError::line(origin, n, field, msg);
+        let (num_markers, width) = (self.num_markers, 2 + 3 * self.num_markers);
+        if row.len() < width || row[width..].iter().any(|c| !c.is_empty()) {
+            return Err(err(
                 "data row",
                 format!(
                     "{} cells, expected {width} (Frame#, Time and X Y Z for {num_markers} markers)",
@@ -176,12 +228,11 @@ pub fn parse_trc(
             .parse()
             .ok()
             .filter(|t: &f64| t.is_finite())
-            .ok_or_else(|| err(n, "Time", format!("`{}` is not a finite number", row[1])))?;
-        if let Some(&prev) = time_s.last()
+            .ok_or_else(|| err("Time", format!("`{}` is not a finite number", row[1])))?;
+        if let Some(prev) = previous
             && t <= prev
         {
             return Err(err(
-                n,
                 "Time",
                 format!("time {t} s does not increase (previous {prev} s)"),
             ));
@@ -189,61 +240,76 @@ pub fn parse_trc(
         let mut frame = Vec::with_capacity(num_markers);
         for (m, label) in labels.iter().enumerate() {
             let xyz = &row[2 + 3 * m..5 + 3 * m];
-            let mut p = [f64::NAN; 3];
-            for (k, cell) in xyz.iter().enumerate() {
-                if !cell.is_empty() {
-                    p[k] = cell.parse().map_err(|_| {
-                        err(
-                            n,
-                            label,
-                            format!("`{cell}` is not a number ({})", ["X", "Y", "Z"][k]),
-                        )
-                    })?;
-                }
-            }
-            let missing = p.iter().filter(|v| !v.is_finite()).count();
-            match missing {
-                // An all-zero triple is how Vicon's and Motion Analysis's TRC exports (and
-                // others) write a gap: a marker exactly at the lab origin is not a sample.
-                0 if p == [0.0; 3] => frame.push([f64::NAN; 3]),
-                0 => frame.push(convention.to_lab(p.map(|v| v * scale))),
-                3 => frame.push([f64::NAN; 3]),
-                _ => {
-                    return Err(err(
-                        n,
-                        label,
-                        "only some of X, Y, Z are present (a missing marker leaves all three blank)"
-                            .into(),
-                    ));
-                }
-            }
+            frame.push(marker(xyz, self.scale, convention, |msg| err(label, msg))?);
         }
-        time_s.push(t);
-        frames.push(frame);
-        if frames.len() > num_frames {
-            return Err(err(
-                n,
-                "NumFrames",
-                format!("more data rows than the {num_frames} frames the header (line {n3}) says"),
-            ));
+        Ok((t, frame))
+    }
+}
+
+/// One marker's X, Y and Z cells in genu's lab frame, NaN when missing; `err` makes the
+/// error for a message.
+fn marker(
+    xyz: &[&str],
+    scale: f64,
+    convention: LabConvention,
+    err: impl Fn(String) -> ReadError,
+) -> Result<[f64; 3], ReadError> {
+    let mut p = [f64::NAN; 3];
+    for (k, cell) in xyz.iter().enumerate() {
+        if !cell.is_empty() {
+            p[k] = cell
+                .parse()
+                .map_err(|_| err(format!("`{cell}` is not a number ({})", ["X", "Y", "Z"][k])))?;
         }
     }
-    if frames.len() != num_frames {
+    let missing = p.iter().filter(|v| !v.is_finite()).count();
+    match missing {
+        // An all-zero triple is how Vicon's and Motion Analysis's TRC exports (and
+        // others) write a gap: a marker exactly at the lab origin is not a sample.
+        0 if p == [0.0; 3] => Ok([f64::NAN; 3]),
+        0 => Ok(convention.to_lab(p.map(|v| v * scale))),
+        3 => Ok([f64::NAN; 3]),
+        _ => Err(err(
+            "only some of X, Y, Z are present (a missing marker leaves all three blank)".into(),
+        )),
+    }
+}
+
+/// The marker names of the name line (`n4`): each name is followed by two empty cells (its
+/// Y and Z columns), and there are as many as the header says.
+fn marker_labels(
+    (n4, names_line): (usize, &str),
+    num_markers: usize,
+    origin: &str,
+) -> Result<Vec<String>, ReadError> {
+    let err = |field: &str, msg: String| ReadError::line(origin, n4, field, msg);
+    // Capacities come from the data, never from header counts a corrupt file can inflate.
+    let mut labels = Vec::new();
+    for (i, c) in cells(names_line).iter().enumerate().skip(2) {
+        if c.is_empty() {
+            continue;
+        }
+        if (i - 2) % 3 != 0 {
+            return Err(err(
+                c,
+                format!(
+                    "marker name in cell {} is not aligned to an X column",
+                    i + 1
+                ),
+            ));
+        }
+        labels.push((*c).to_owned());
+    }
+    if labels.len() != num_markers {
         return Err(err(
-            last_line,
-            "NumFrames",
+            "NumMarkers",
             format!(
-                "header (line {n3}) says {num_frames} frames but the file has {} data rows: truncated?",
-                frames.len()
+                "header says {num_markers} markers but the name line has {}",
+                labels.len()
             ),
         ));
     }
-    Ok(MarkerData {
-        rate_hz,
-        time_s,
-        labels,
-        frames,
-    })
+    Ok(labels)
 }
 
 #[cfg(test)]
