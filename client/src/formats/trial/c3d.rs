@@ -718,12 +718,96 @@ impl Layout {
         params: &Params<'_>,
         notes: &mut Vec<String>,
     ) -> Result<Self, ReadError> {
-        let at = |group: &str, name: &str| {
-            params
-                .get(group, name)
-                .map_or(params.section_offset, |p| p.data_offset)
-        };
-        // POINT.
+        let point = PointParams::resolve(b, h, params, notes)?;
+        let (first, frames) = frame_range(b, h, params, notes)?;
+        let analog = AnalogParams::resolve(b, h, params, point.rate_hz)?;
+        Ok(Layout {
+            data_offset: h.data_block.saturating_sub(1) * BLOCK,
+            float_data: point.scale < 0.0,
+            point_scale: point.scale.abs(),
+            point_rate_hz: point.rate_hz,
+            units_m: point.units_m,
+            labels: point.labels,
+            point_output: point.point_output,
+            output_groups: point.output_groups,
+            points: h.points,
+            first_frame: first,
+            frames,
+            channels: analog.channels,
+            samples_per_frame: analog.samples_per_frame,
+            analog_rate_hz: analog.rate_hz,
+            unsigned: analog.unsigned,
+            analog_scale: analog.scale,
+            analog_offset: analog.offset,
+            gen_scale: analog.gen_scale,
+            analog_units: analog.units,
+            analog_labels: analog.labels,
+        })
+    }
+
+    /// The file must hold every frame the header announces (c3d.md: c3dio silently loads a
+    /// truncated file as a shorter one).
+    fn check_complete(&self, b: &Bytes<'_>) -> Result<(), ReadError> {
+        let frame_bytes = self.frame_bytes();
+        let needed = self
+            .frames
+            .checked_mul(frame_bytes)
+            .and_then(|n| n.checked_add(self.data_offset));
+        if needed.is_some_and(|n| n <= b.data.len()) {
+            return Ok(());
+        }
+        let whole = b.data.len().saturating_sub(self.data_offset) / frame_bytes.max(1);
+        Err(b.err(
+            self.data_offset + whole * frame_bytes,
+            "data section",
+            format!(
+                "the header says {} frames (first {}, last {}) of {frame_bytes} bytes from byte {}, but the file \
+                 ends at byte {} after {whole} whole frames: truncated",
+                self.frames,
+                self.first_frame,
+                self.first_frame + self.frames - 1,
+                self.data_offset,
+                b.data.len()
+            ),
+        ))
+    }
+
+    /// Time of the first frame: frame numbers count from 1 at t = 0 (Vicon, Visual3D).
+    fn t0_s(&self) -> f64 {
+        self.first_frame.saturating_sub(1) as f64 / self.point_rate_hz
+    }
+}
+
+/// Where a parameter's data is, for an error about it; the parameter section's start when
+/// it is missing.
+fn param_offset(params: &Params<'_>, group: &str, name: &str) -> usize {
+    params
+        .get(group, name)
+        .map_or(params.section_offset, |p| p.data_offset)
+}
+
+/// The POINT group, resolved against the header.
+struct PointParams {
+    /// POINT:SCALE (negative for float data).
+    scale: f64,
+    rate_hz: f64,
+    /// Metres per POINT:UNITS unit.
+    units_m: f64,
+    labels: Vec<String>,
+    /// As [`Layout::point_output`].
+    point_output: Vec<Option<usize>>,
+    /// As [`Layout::output_groups`].
+    output_groups: Vec<(String, String)>,
+}
+
+impl PointParams {
+    fn resolve(
+        b: &Bytes<'_>,
+        h: &Header,
+        params: &Params<'_>,
+        notes: &mut Vec<String>,
+    ) -> Result<Self, ReadError> {
+        let at = |group: &str, name: &str| param_offset(params, group, name);
         if let Some((used, off)) = params.scalar_int("POINT", "USED")?
             && usize::try_from(used).ok() != Some(h.points)
         {
@@ -766,35 +850,77 @@ impl Layout {
         labels.truncate(h.points);
         let (point_output, output_groups) = model_output_groups(params, &labels)?;
 
-        // Frames: the header's first/last frame, or TRIAL:ACTUAL_*_FIELD (two 16-bit words, low
-        // then high) when the header's 16-bit last frame has saturated at 65535.
-        let (mut first, mut last) = (h.first_frame, h.last_frame);
-        if h.last_frame == usize::from(u16::MAX)
-            && let Some(s) = params.get("TRIAL", "ACTUAL_START_FIELD")
-            && let Some(e) = params.get("TRIAL", "ACTUAL_END_FIELD")
-        {
-            let word = |p: &Param| -> Result<usize, ReadError> {
-                let w = params.ints(p, true)?;
-                let part = |i: usize| usize::try_from(w.get(i).copied().unwrap_or(0)).unwrap_or(0);
-                Ok(part(0) + 65536 * part(1))
-            };
-            (first, last) = (word(s)?, word(e)?);
-        }
-        let Some(frames) = last.checked_sub(first).and_then(|d| d.checked_add(1)) else {
-            let msg = format!("last frame {last} is before first frame {first}");
-            return Err(b.err(8, "header: last frame", msg));
-        };
-        if let Some(p) = params.get("POINT", "FRAMES")
-            && let Some(&f) = params.ints(p, true)?.first()
-            && usize::try_from(f).ok() != Some(frames)
-            && frames < 65536
-        {
-            notes.push(format!(
-                "POINT:FRAMES says {f} frames, the header {frames}; the header is used."
-            ));
-        }
+        Ok(PointParams {
+            scale,
+            rate_hz: point_rate_hz,
+            units_m,
+            labels,
+            point_output,
+            output_groups,
+        })
+    }
+}
 
-        // ANALOG.
+/// The first frame and the number of frames: the header's first/last frame, or
+/// TRIAL:ACTUAL_*_FIELD (two 16-bit words, low then high) when the header's 16-bit last frame
+/// has saturated at 65535.
+fn frame_range(
+    b: &Bytes<'_>,
+    h: &Header,
+    params: &Params<'_>,
+    notes: &mut Vec<String>,
+) -> Result<(usize, usize), ReadError> {
+    let (mut first, mut last) = (h.first_frame, h.last_frame);
+    if h.last_frame == usize::from(u16::MAX)
+        && let Some(s) = params.get("TRIAL", "ACTUAL_START_FIELD")
+        && let Some(e) = params.get("TRIAL", "ACTUAL_END_FIELD")
+    {
+        let word = |p: &Param| -> Result<usize, ReadError> {
+            let w = params.ints(p, true)?;
+            let part = |i: usize| usize::try_from(w.get(i).copied().unwrap_or(0)).unwrap_or(0);
+            Ok(part(0) + 65536 * part(1))
+        };
+        (first, last) = (word(s)?, word(e)?);
+    }
+    let Some(frames) = last.checked_sub(first).and_then(|d| d.checked_add(1)) else {
+        let msg = format!("last frame {last} is before first frame {first}");
+        return Err(b.err(8, "header: last frame", msg));
+    };
+    if let Some(p) = params.get("POINT", "FRAMES")
+        && let Some(&f) = params.ints(p, true)?.first()
+        && usize::try_from(f).ok() != Some(frames)
+        && frames < 65536
+    {
+        notes.push(format!(
+            "POINT:FRAMES says {f} frames, the header {frames}; the header is used."
+        ));
+    }
+
+    Ok((first, frames))
+}
+
+/// The ANALOG group, resolved against the header and the point rate.
+struct AnalogParams {
+    channels: usize,
+    samples_per_frame: usize,
+    rate_hz: f64,
+    /// ANALOG:FORMAT UNSIGNED.
+    unsigned: bool,
+    scale: Vec<f64>,
+    offset: Vec<f64>,
+    gen_scale: f64,
+    units: Vec<String>,
+    labels: Vec<String>,
+}
+
+impl AnalogParams {
+    fn resolve(
+        b: &Bytes<'_>,
+        h: &Header,
+        params: &Params<'_>,
+        point_rate_hz: f64,
+    ) -> Result<Self, ReadError> {
+        let at = |group: &str, name: &str| param_offset(params, group, name);
         let channels = match params.scalar_int("ANALOG", "USED")? {
             Some((u, off)) => usize::try_from(u)
                 .map_err(|_| b.err(off, "ANALOG:USED", format!("{u} channels")))?,
@@ -840,30 +966,8 @@ impl Layout {
                 .is_some_and(|f| f.eq_ignore_ascii_case("UNSIGNED")),
             None => false,
         };
-        let per_channel = |name: &str| -> Result<Vec<f64>, ReadError> {
-            let read = |ps: &Params<'_>, p: &Param| {
-                if name == "OFFSET" {
-                    Ok(ps
-                        .ints(p, unsigned)?
-                        .into_iter()
-                        .map(|v| v as f64)
-                        .collect())
-                } else {
-                    ps.floats(p)
-                }
-            };
-            match params.concat("ANALOG", name, read)? {
-                Some(v) if v.len() >= channels => Ok(v),
-                Some(v) => {
-                    let msg = format!("{} values for {channels} channels", v.len());
-                    Err(b.err(at("ANALOG", name), &format!("ANALOG:{name}"), msg))
-                }
-                None if channels == 0 => Ok(Vec::new()),
-                None => Err(params.missing("ANALOG", name)),
-            }
-        };
-        let analog_scale = per_channel("SCALE")?;
-        let analog_offset = per_channel("OFFSET")?;
+        let analog_scale = per_channel(b, params, "SCALE", channels, unsigned)?;
+        let analog_offset = per_channel(b, params, "OFFSET", channels, unsigned)?;
         let gen_scale = match params.scalar_f64("ANALOG", "GEN_SCALE")? {
             Some((g, _)) => g,
             None if channels == 0 => 1.0,
@@ -877,60 +981,49 @@ impl Layout {
             .unwrap_or_default();
         analog_labels.resize(channels, String::new());
 
-        Ok(Layout {
-            data_offset: h.data_block.saturating_sub(1) * BLOCK,
-            float_data: scale < 0.0,
-            point_scale: scale.abs(),
-            point_rate_hz,
-            units_m,
-            labels,
-            point_output,
-            output_groups,
-            points: h.points,
-            first_frame: first,
-            frames,
+        Ok(AnalogParams {
             channels,
             samples_per_frame,
-            analog_rate_hz,
+            rate_hz: analog_rate_hz,
             unsigned,
-            analog_scale,
-            analog_offset,
+            scale: analog_scale,
+            offset: analog_offset,
             gen_scale,
-            analog_units,
-            analog_labels,
+            units: analog_units,
+            labels: analog_labels,
         })
     }
+}
 
-    /// The file must hold every frame the header announces (c3d.md: c3dio silently loads a
-    /// truncated file as a shorter one).
-    fn check_complete(&self, b: &Bytes<'_>) -> Result<(), ReadError> {
-        let frame_bytes = self.frame_bytes();
-        let needed = self
-            .frames
-            .checked_mul(frame_bytes)
-            .and_then(|n| n.checked_add(self.data_offset));
-        if needed.is_some_and(|n| n <= b.data.len()) {
-            return Ok(());
+/// ANALOG:SCALE or ANALOG:OFFSET, one value per channel (the OFFSETs as integers, unsigned
+/// under ANALOG:FORMAT UNSIGNED), read across the group's continuation parameters.
+fn per_channel(
+    b: &Bytes<'_>,
+    params: &Params<'_>,
+    name: &str,
+    channels: usize,
+    unsigned: bool,
+) -> Result<Vec<f64>, ReadError> {
+    let at = |group: &str, name: &str| param_offset(params, group, name);
+    let read = |ps: &Params<'_>, p: &Param| {
+        if name == "OFFSET" {
+            Ok(ps
+                .ints(p, unsigned)?
+                .into_iter()
+                .map(|v| v as f64)
+                .collect())
+        } else {
+            ps.floats(p)
         }
-        let whole = b.data.len().saturating_sub(self.data_offset) / frame_bytes.max(1);
-        Err(b.err(
-            self.data_offset + whole * frame_bytes,
-            "data section",
-            format!(
-                "the header says {} frames (first {}, last {}) of {frame_bytes} bytes from byte {}, but the file \
-                 ends at byte {} after {whole} whole frames: truncated",
-                self.frames,
-                self.first_frame,
-                self.first_frame + self.frames - 1,
-                self.data_offset,
-                b.data.len()
-            ),
-        ))
-    }
-
-    /// Time of the first frame: frame numbers count from 1 at t = 0 (Vicon, Visual3D).
-    fn t0_s(&self) -> f64 {
-        self.first_frame.saturating_sub(1) as f64 / self.point_rate_hz
+    };
+    match params.concat("ANALOG", name, read)? {
+        Some(v) if v.len() >= channels => Ok(v),
+        Some(v) => {
+            let msg = format!("{} values for {channels} channels", v.len());
+            Err(b.err(at("ANALOG", name), &format!("ANALOG:{name}"), msg))
+        }
+        None if channels == 0 => Ok(Vec::new()),
+        None => Err(params.missing("ANALOG", name)),
     }
 }
 
