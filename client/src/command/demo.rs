@@ -12,14 +12,14 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, bail};
 
 use genu_client::feedback::scoring::{FeedbackState, Metric, Verdict};
-use genu_client::formats::stream::{Looped, ReplayItem};
+use genu_client::formats::stream::{Looped, ReplayItem, TrialSample};
 use genu_client::live::replay::{self, ReplayPorts};
 use genu_client::offline::recording::Recording;
 use genu_client::offline::synthetic::{SyntheticConfig, SyntheticGait};
 use genu_daemon::config::PlateMapping;
 use genu_daemon::subject::SubjectSettings;
 use genu_schemas::ports::{IpcError, Session};
-use genu_schemas::{Leg, StepEvent, flags};
+use genu_schemas::{DaemonStatus, Leg, StepEvent, flags};
 
 use crate::cli::DemoArgs;
 use crate::command::status;
@@ -96,30 +96,12 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
     };
     let base = SyntheticConfig::default();
     // genud runs on its defaults and learns who walks from P/subject, as in a live lab.
-    let subject = match &source {
-        Some(r) => r.manifest.subject_settings(),
-        None => SubjectSettings {
-            name: "synthetic".into(),
-            mass_kg: Some(base.body_mass_kg),
-            height_m: Some(base.height_m),
-            plate_mapping: Some(PlateMapping::Auto),
-            ..SubjectSettings::default()
-        },
-    };
+    let subject = demo_subject(source.as_ref(), &base);
     let (mass_kg, height_m) = (
         subject.mass_kg.unwrap_or(base.body_mass_kg),
         subject.height_m.unwrap_or(base.height_m),
     );
-    let child = Command::new(&genud)
-        .args(["--prefix", &prefix])
-        .env(
-            "GENU_LOG",
-            std::env::var("GENU_LOG").unwrap_or_else(|_| "warn".into()),
-        )
-        .stdin(Stdio::null())
-        .spawn()
-        .with_context(|| format!("cannot start {}", genud.display()))?;
-    let _daemon = Daemon(child);
+    let _daemon = start_genud(&genud, &prefix)?;
 
     let session = Session::open(&prefix, "genu-demo")?;
     let steps = session.inbox::<StepEvent>(16, 0)?;
@@ -133,60 +115,24 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
     }
     let bw = mass_kg * genu_daemon::GRAVITY_M_S2;
     let bw_ht = bw * height_m;
-    match &source {
-        Some(r) => println!(
-            "genu demo: genud on prefix {prefix}, replaying {} ({mass_kg} kg, {height_m} m) in a loop",
-            r.manifest.trial.name
-        ),
-        None => println!(
-            "genu demo: genud on prefix {prefix}, synthetic treadmill walking ({} kg, {} m, {} m/s){}",
-            base.body_mass_kg,
-            base.height_m,
-            base.speed_m_s,
-            if args.medial_thrust {
-                ", medial thrust from halfway"
-            } else {
-                ""
-            }
-        ),
-    }
-    println!(
-        "per step: first and second peaks of medial contact force (static optimisation over gait2392's muscles), peak KAM, change against the first 4 steps of each leg"
+    print_intro(
+        &prefix,
+        source.as_ref(),
+        (mass_kg, height_m),
+        &base,
+        args.medial_thrust,
     );
     let samples = source.as_ref().map(Recording::samples);
 
     let stop = Arc::new(AtomicBool::new(false));
     let halfway = Instant::now() + Duration::from_secs_f64(args.seconds / 2.0);
-    let replayer = {
-        let stop = Arc::clone(&stop);
-        let prefix = prefix.clone();
-        let thrust_later = args.medial_thrust;
-        std::thread::spawn(move || -> Result<(), IpcError> {
-            let session = Session::open(&prefix, "genu-demo-replay")?;
-            let ports = ReplayPorts::open(&session)?;
-            let trial: Box<dyn Iterator<Item = ReplayItem>> = match samples {
-                Some(samples) => Box::new(Looped::new(move || samples.clone().into_iter())),
-                None => {
-                    // One endless walk, so the gait never jumps; the subject changes gait
-                    // halfway.
-                    let mut gait = SyntheticGait::new(base);
-                    let mut switched = false;
-                    Box::new(std::iter::from_fn(move || {
-                        if thrust_later && !switched && Instant::now() >= halfway {
-                            gait.set_medial_thrust(true);
-                            switched = true;
-                        }
-                        gait.next_sample().map(ReplayItem::from)
-                    }))
-                }
-            };
-            let trial = trial.take_while(|_| !stop.load(Ordering::Relaxed));
-            match replay::replay(&session, &ports, trial, 1.0, |_, _| {}) {
-                Ok(_) | Err(IpcError::Interrupted) => Ok(()),
-                Err(e) => Err(e),
-            }
-        })
-    };
+    let replayer = spawn_replayer(
+        prefix.clone(),
+        samples,
+        base,
+        args.medial_thrust.then_some(halfway),
+        Arc::clone(&stop),
+    );
 
     let mut feedback = FeedbackState::new(Metric::FirstPeak, 4, -10.0);
     let started = Instant::now();
@@ -207,6 +153,76 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
         Ok(r) => r?,
         Err(_) => bail!("replay thread panicked"),
     }
+    print_status(latest.as_ref());
+    Ok(())
+}
+
+/// The subject announced: the trial's, or the synthetic walker's.
+fn demo_subject(source: Option<&Recording>, base: &SyntheticConfig) -> SubjectSettings {
+    match source {
+        Some(r) => r.manifest.subject_settings(),
+        None => SubjectSettings {
+            name: "synthetic".into(),
+            mass_kg: Some(base.body_mass_kg),
+            height_m: Some(base.height_m),
+            plate_mapping: Some(PlateMapping::Auto),
+            ..SubjectSettings::default()
+        },
+    }
+}
+
+/// genud on its defaults under `prefix`, stopped when the handle drops.
+fn start_genud(genud: &Path, prefix: &str) -> anyhow::Result<Daemon> {
+    let child = Command::new(genud)
+        .args(["--prefix", prefix])
+        .env(
+            "GENU_LOG",
+            std::env::var("GENU_LOG").unwrap_or_else(|_| "warn".into()),
+        )
+        .stdin(Stdio::null())
+        .spawn()
+        .with_context(|| format!("cannot start {}", genud.display()))?;
+    Ok(Daemon(child))
+}
+
+/// The replay thread: the trial looped, or one endless synthetic walk (its gait changed to a
+/// medial thrust from `thrust_from`, when given), until `stop`.
+fn spawn_replayer(
+    prefix: String,
+    samples: Option<Vec<TrialSample>>,
+    base: SyntheticConfig,
+    thrust_from: Option<Instant>,
+    stop: Arc<AtomicBool>,
+) -> std::thread::JoinHandle<Result<(), IpcError>> {
+    std::thread::spawn(move || -> Result<(), IpcError> {
+        let session = Session::open(&prefix, "genu-demo-replay")?;
+        let ports = ReplayPorts::open(&session)?;
+        let trial: Box<dyn Iterator<Item = ReplayItem>> = match samples {
+            Some(samples) => Box::new(Looped::new(move || samples.clone().into_iter())),
+            None => {
+                // One endless walk, so the gait never jumps; the subject changes gait
+                // halfway.
+                let mut gait = SyntheticGait::new(base);
+                let mut switched = false;
+                Box::new(std::iter::from_fn(move || {
+                    if !switched && thrust_from.is_some_and(|t| Instant::now() >= t) {
+                        gait.set_medial_thrust(true);
+                        switched = true;
+                    }
+                    gait.next_sample().map(ReplayItem::from)
+                }))
+            }
+        };
+        let trial = trial.take_while(|_| !stop.load(Ordering::Relaxed));
+        match replay::replay(&session, &ports, trial, 1.0, |_, _| {}) {
+            Ok(_) | Err(IpcError::Interrupted) => Ok(()),
+            Err(e) => Err(e),
+        }
+    })
+}
+
+/// genud's last status, in one line.
+fn print_status(latest: Option<&DaemonStatus>) {
     match latest {
         Some(s) => println!(
             "genud: {} frames in, {} out, {} steps, {} lost; receive→publish p50 {:.1} µs, p99 {:.1} µs; hot-loop allocations {}",
@@ -220,7 +236,36 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
         ),
         None => println!("genud sent no status"),
     }
-    Ok(())
+}
+
+/// What the demo runs, and what each step line says.
+fn print_intro(
+    prefix: &str,
+    source: Option<&Recording>,
+    (mass_kg, height_m): (f64, f64),
+    base: &SyntheticConfig,
+    medial_thrust: bool,
+) {
+    match source {
+        Some(r) => println!(
+            "genu demo: genud on prefix {prefix}, replaying {} ({mass_kg} kg, {height_m} m) in a loop",
+            r.manifest.trial.name
+        ),
+        None => println!(
+            "genu demo: genud on prefix {prefix}, synthetic treadmill walking ({} kg, {} m, {} m/s){}",
+            base.body_mass_kg,
+            base.height_m,
+            base.speed_m_s,
+            if medial_thrust {
+                ", medial thrust from halfway"
+            } else {
+                ""
+            }
+        ),
+    }
+    println!(
+        "per step: first and second peaks of medial contact force (static optimisation over gait2392's muscles), peak KAM, change against the first 4 steps of each leg"
+    );
 }
 
 fn print_step(s: &StepEvent, feedback: &mut FeedbackState, bw: f64, bw_ht: f64) {
