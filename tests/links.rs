@@ -267,3 +267,79 @@ fn the_link_checker_reads_links_and_anchors_as_github_does() {
     assert!(check(Path::new("README.md"), "/etc/passwd").is_some());
     assert!(check(Path::new("README.md"), "https://example.invalid").is_none());
 }
+
+/// Every `.rs` file under `dir` that is a module of the library, as its path relative to
+/// `under`: unit tests in a `tests.rs` of their own and binaries under `bin/` are left out.
+fn rust_files(dir: &Path, under: &Path, out: &mut Vec<PathBuf>) {
+    let mut entries: Vec<_> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    entries.sort();
+    for path in entries {
+        let name = path.file_name().unwrap().to_string_lossy().into_owned();
+        if path.is_dir() {
+            // A binary's files are its crate's own map (genud's under `genud/`).
+            if name != "bin" {
+                rust_files(&path, under, out);
+            }
+        } else if name.ends_with(".rs") && name != "tests.rs" {
+            out.push(path.strip_prefix(under).unwrap().to_path_buf());
+        }
+    }
+}
+
+/// The ways ARCHITECTURE.md may name the module in `file` (relative to its crate's `src/`):
+/// its path (`offline/report/drawing.rs`; a `mod.rs` by its folder, `formats/trial/`), its
+/// module path (`offline::report::drawing`), or, for a module at the crate's top, its name in
+/// a code span (`` `config` ``).
+fn names_for(file: &Path) -> Vec<String> {
+    let path = file.to_string_lossy().replace('\\', "/");
+    let module = path.strip_suffix("/mod.rs").unwrap_or(path.strip_suffix(".rs").unwrap());
+    let mut names = vec![path.clone(), module.replace('/', "::")];
+    if path.ends_with("/mod.rs") {
+        names.push(format!("{module}/"));
+    }
+    if !module.contains('/') {
+        names.push(format!("`{module}`"));
+    }
+    names
+}
+
+#[test]
+fn every_module_of_the_client_and_the_daemon_is_on_the_map() {
+    let map = std::fs::read_to_string(repo().join("ARCHITECTURE.md")).unwrap();
+    let mut missing = Vec::new();
+    for krate in ["client", "daemon", "genud"] {
+        let src = repo().join(krate).join("src");
+        if krate == "genud" && !src.is_dir() {
+            continue;
+        }
+        let mut files = Vec::new();
+        rust_files(&src, &src, &mut files);
+        for file in files {
+            if !names_for(&file).iter().any(|n| map.contains(n.as_str())) {
+                missing.push(format!("{krate}/src/{}", file.display()));
+            }
+        }
+    }
+    assert!(
+        missing.is_empty(),
+        "modules ARCHITECTURE.md does not name (by path, module path, or a top-level \
+         module's name in a code span); add each to its crate's code map:\n  {}",
+        missing.join("\n  ")
+    );
+}
+
+#[test]
+fn a_module_is_named_by_its_path_its_module_path_or_its_top_level_name() {
+    assert_eq!(
+        names_for(Path::new("offline/report/drawing.rs")),
+        ["offline/report/drawing.rs", "offline::report::drawing"]
+    );
+    assert_eq!(
+        names_for(Path::new("formats/trial/mod.rs")),
+        ["formats/trial/mod.rs", "formats::trial", "formats/trial/"]
+    );
+    assert_eq!(names_for(Path::new("config.rs")), ["config.rs", "config", "`config`"]);
+}
