@@ -15,8 +15,14 @@ fn repo() -> &'static Path {
     Path::new(env!("CARGO_MANIFEST_DIR"))
 }
 
-/// Every `.md` file under `dir`, skipping hidden directories and build output.
-fn markdown_files(dir: &Path, out: &mut Vec<PathBuf>) {
+/// Every file under `dir` that `keep` takes (by name), in directories that `enter` takes
+/// (by name), sorted.
+fn walk(
+    dir: &Path,
+    enter: &dyn Fn(&str) -> bool,
+    keep: &dyn Fn(&str) -> bool,
+    out: &mut Vec<PathBuf>,
+) {
     let mut entries: Vec<_> = std::fs::read_dir(dir)
         .unwrap()
         .map(|e| e.unwrap().path())
@@ -25,14 +31,19 @@ fn markdown_files(dir: &Path, out: &mut Vec<PathBuf>) {
     for path in entries {
         let name = path.file_name().unwrap().to_string_lossy().into_owned();
         if path.is_dir() {
-            let skip = name.starts_with('.') || name == "target" || name == "build";
-            if !skip {
-                markdown_files(&path, out);
+            if enter(&name) {
+                walk(&path, enter, keep, out);
             }
-        } else if name.ends_with(".md") {
+        } else if keep(&name) {
             out.push(path);
         }
     }
+}
+
+/// Every `.md` file under `dir`, skipping hidden directories and build output.
+fn markdown_files(dir: &Path, out: &mut Vec<PathBuf>) {
+    let enter = |name: &str| !(name.starts_with('.') || name == "target" || name == "build");
+    walk(dir, &enter, &|name| name.ends_with(".md"), out);
 }
 
 /// The text of a Markdown file outside fenced code blocks, one entry per line (a line in a
@@ -268,25 +279,17 @@ fn the_link_checker_reads_links_and_anchors_as_github_does() {
     assert!(check(Path::new("README.md"), "https://example.invalid").is_none());
 }
 
-/// Every `.rs` file under `dir` that is a module of the library, as its path relative to
-/// `under`: unit tests in a `tests.rs` of their own and binaries under `bin/` are left out.
-fn rust_files(dir: &Path, under: &Path, out: &mut Vec<PathBuf>) {
-    let mut entries: Vec<_> = std::fs::read_dir(dir)
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .collect();
-    entries.sort();
-    for path in entries {
-        let name = path.file_name().unwrap().to_string_lossy().into_owned();
-        if path.is_dir() {
-            // A binary's files are its crate's own map (genud's under `genud/`).
-            if name != "bin" {
-                rust_files(&path, under, out);
-            }
-        } else if name.ends_with(".rs") && name != "tests.rs" {
-            out.push(path.strip_prefix(under).unwrap().to_path_buf());
-        }
-    }
+/// Every `.rs` file under `src` that is a module of the library, as its path relative to
+/// `src`: unit tests in a `tests.rs` of their own and binaries under `bin/` (a binary's files
+/// are its crate's own map, genud's under `genud/`) are left out.
+fn rust_modules(src: &Path) -> Vec<PathBuf> {
+    let mut files = Vec::new();
+    let keep = |name: &str| name.ends_with(".rs") && name != "tests.rs";
+    walk(src, &|name| name != "bin", &keep, &mut files);
+    files
+        .into_iter()
+        .map(|f| f.strip_prefix(src).unwrap().to_path_buf())
+        .collect()
 }
 
 /// The ways ARCHITECTURE.md may name the module in `file` (relative to its crate's `src/`):
@@ -295,7 +298,9 @@ fn rust_files(dir: &Path, under: &Path, out: &mut Vec<PathBuf>) {
 /// a code span (`` `config` ``).
 fn names_for(file: &Path) -> Vec<String> {
     let path = file.to_string_lossy().replace('\\', "/");
-    let module = path.strip_suffix("/mod.rs").unwrap_or(path.strip_suffix(".rs").unwrap());
+    let module = path
+        .strip_suffix("/mod.rs")
+        .unwrap_or(path.strip_suffix(".rs").unwrap());
     let mut names = vec![path.clone(), module.replace('/', "::")];
     if path.ends_with("/mod.rs") {
         names.push(format!("{module}/"));
@@ -315,9 +320,7 @@ fn every_module_of_the_client_and_the_daemon_is_on_the_map() {
         if krate == "genud" && !src.is_dir() {
             continue;
         }
-        let mut files = Vec::new();
-        rust_files(&src, &src, &mut files);
-        for file in files {
+        for file in rust_modules(&src) {
             if !names_for(&file).iter().any(|n| map.contains(n.as_str())) {
                 missing.push(format!("{krate}/src/{}", file.display()));
             }
@@ -341,5 +344,8 @@ fn a_module_is_named_by_its_path_its_module_path_or_its_top_level_name() {
         names_for(Path::new("formats/trial/mod.rs")),
         ["formats/trial/mod.rs", "formats::trial", "formats/trial/"]
     );
-    assert_eq!(names_for(Path::new("config.rs")), ["config.rs", "config", "`config`"]);
+    assert_eq!(
+        names_for(Path::new("config.rs")),
+        ["config.rs", "config", "`config`"]
+    );
 }
