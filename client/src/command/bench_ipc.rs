@@ -21,7 +21,7 @@ use serde::Serialize;
 
 use genu_client::bench::latency::{LatencySummary, LatencyTally, Percentiles};
 use genu_schemas::clock::monotonic_ns;
-use genu_schemas::ports::{IpcError, Session};
+use genu_schemas::ports::{Inbox, IpcError, Session};
 use genu_schemas::services::Topic;
 use genu_schemas::{DaemonStatus, KneeLoadFrame};
 
@@ -196,109 +196,26 @@ pub fn run(args: BenchIpcArgs) -> anyhow::Result<()> {
         .inbox::<DaemonStatus>(4, 1)
         .context("cannot subscribe to status")?;
 
-    let mut genud_cmd = Command::new(&genud_bin);
-    genud_cmd.args(["--prefix", &prefix, "--wait", args.wait.name()]);
-    if let Some(config) = &args.config {
-        genud_cmd.arg("--config").arg(config);
-    }
-    let mut genud = Spawned::start(
-        "genud",
-        genud_cmd.env("GENU_LOG", "error").stdout(Stdio::null()),
-    )?;
-    if status
-        .next_within(&session, Duration::from_secs(20))?
-        .is_none()
-    {
-        bail!("genud sent no status within 20 s");
-    }
-    let mut subscribers = Vec::with_capacity(args.subscribers);
-    for i in 0..args.subscribers {
-        let buffer = if i == 0 {
-            Topic::KneeLoad.qos().max_buffer
-        } else {
-            args.display_buffer
-        };
-        let (sub, out) = start_subscriber(&genu_bin, &prefix, buffer)?;
-        subscribers.push((sub, out, buffer));
-    }
+    let mut genud = start_genud(&genud_bin, &prefix, &args, &session, &status)?;
+    let subscribers = start_subscribers(&genu_bin, &prefix, &args)?;
     let rss_start_kb = rss_kb(genud.pid()).unwrap_or(0);
-    let mut replay = Spawned::start(
-        "genu replay",
-        Command::new(&genu_bin)
-            .args(["replay", "--synthetic", "--prefix", &prefix])
-            .args(["--plate-rate-hz", &args.rate.to_string()])
-            .stdout(Stdio::null())
-            .stderr(Stdio::piped()),
-    )?;
+    let replay = start_replay(&genu_bin, &prefix, args.rate)?;
 
     // Watch genud while the publisher runs: its RSS and its latest status.
-    let started = Instant::now();
-    let mut rss_max_kb = rss_start_kb;
-    let mut last_status: Option<DaemonStatus> = None;
-    let mut windows: Vec<DaemonStatus> = Vec::new();
-    // genud's RSS once warm: a fifth into the run, its queues and histograms have been touched.
-    let mut rss_warm_kb = None;
-    while started.elapsed().as_secs_f64() < args.seconds && !session.interrupted() {
-        match session.sleep(Duration::from_millis(200)) {
-            Ok(()) | Err(IpcError::Interrupted) => {}
-            Err(e) => return Err(e.into()),
-        }
-        while let Some(s) = status.try_next()? {
-            // A window in which frames flowed (the first may end before the publisher began).
-            if last_status.is_some_and(|l| s.frames_in > l.frames_in) {
-                windows.push(s);
-            }
-            last_status = Some(s);
-        }
-        let rss = rss_kb(genud.pid()).unwrap_or(0);
-        rss_max_kb = rss_max_kb.max(rss);
-        if rss_warm_kb.is_none() && started.elapsed().as_secs_f64() >= 0.2 * args.seconds {
-            rss_warm_kb = Some(rss);
-        }
-    }
-    replay.terminate();
-    replay.wait(Duration::from_secs(10))?;
-    let mut replay_err = String::new();
-    if let Some(mut e) = replay.child.stderr.take() {
-        e.read_to_string(&mut replay_err)?;
-    }
-    let (frames_sent, max_late_ms) = parse_replay(&replay_err)?;
+    let watched = watch(&session, &status, genud.pid(), args.seconds, rss_start_kb)?;
+    let (frames_sent, max_late_ms) = stop_replay(replay)?;
 
     // The subscribers end once the stream has been idle for a second.
-    let mut per_subscriber = Vec::with_capacity(subscribers.len());
-    for (i, (mut sub, mut out, buffer)) in subscribers.into_iter().enumerate() {
-        let mut json = String::new();
-        out.read_to_string(&mut json)?;
-        sub.wait(Duration::from_secs(10))?;
-        let summary: LatencySummary = serde_json::from_str(json.trim())
-            .with_context(|| format!("subscriber {i} printed no summary: {json:?}"))?;
-        per_subscriber.push(SubscriberReport {
-            role: if i == 0 { "recorder" } else { "display" },
-            buffer,
-            lost: summary.lost_of(frames_sent),
-            summary,
-        });
-    }
+    let per_subscriber = collect(subscribers, frames_sent)?;
     // genud's last status covers every frame; then stop it.
-    if let Some(s) = status.next_within(&session, Duration::from_millis(1500))? {
-        last_status = Some(s);
-    }
-    while let Some(s) = status.try_next()? {
-        last_status = Some(s);
-    }
+    let last_status = last_status_of(&session, &status)?.or(watched.last_status);
     let rss_end_kb = rss_kb(genud.pid()).unwrap_or(0);
     genud.terminate();
     genud.wait(Duration::from_secs(10))?;
     let daemon = last_status.unwrap_or_default();
 
-    let worst = |f: fn(&LatencySummary) -> Percentiles| {
-        per_subscriber
-            .iter()
-            .map(|s| f(&s.summary))
-            .fold(Percentiles::default(), Percentiles::worst)
-    };
-    let e2e = worst(|s| s.from_acquisition);
-    let hop = worst(|s| s.from_publish);
+    let e2e = worst(&per_subscriber, |s| s.from_acquisition);
+    let hop = worst(&per_subscriber, |s| s.from_publish);
     let us = |ns: u64| ns as f64 * 1e-3;
     let report = Report {
         wait: args.wait.name(),
@@ -320,9 +237,9 @@ pub fn run(args: BenchIpcArgs) -> anyhow::Result<()> {
         publish_p50_us: hop.p50_us,
         publish_p99_us: hop.p99_us,
         publish_max_us: hop.max_us,
-        daemon_p50_us: us(median(windows.iter().map(|w| w.latency_p50_ns))),
+        daemon_p50_us: us(median(watched.windows.iter().map(|w| w.latency_p50_ns))),
         daemon_p99_us: us(daemon.latency_total_p99_ns),
-        daemon_p999_us: us(median(windows.iter().map(|w| w.latency_p999_ns))),
+        daemon_p999_us: us(median(watched.windows.iter().map(|w| w.latency_p999_ns))),
         publisher_max_late_us: max_late_ms * 1e3,
         frames_in: daemon.frames_in,
         frames_out: daemon.frames_out,
@@ -330,9 +247,9 @@ pub fn run(args: BenchIpcArgs) -> anyhow::Result<()> {
         outliers: daemon.outliers,
         deadline_misses: daemon.deadline_misses,
         rss_start_kb,
-        rss_warm_kb: rss_warm_kb.unwrap_or(rss_start_kb),
+        rss_warm_kb: watched.rss_warm_kb.unwrap_or(rss_start_kb),
         rss_end_kb,
-        rss_max_kb,
+        rss_max_kb: watched.rss_max_kb,
         per_subscriber,
     };
     let mut stdout = std::io::stdout().lock();
@@ -342,6 +259,172 @@ pub fn run(args: BenchIpcArgs) -> anyhow::Result<()> {
         print_table(&mut stdout, &report)?;
     }
     Ok(())
+}
+
+/// genud on `prefix`, started and heard from (its first status).
+fn start_genud(
+    genud_bin: &Path,
+    prefix: &str,
+    args: &BenchIpcArgs,
+    session: &Session,
+    status: &Inbox<DaemonStatus>,
+) -> anyhow::Result<Spawned> {
+    let mut genud_cmd = Command::new(genud_bin);
+    genud_cmd.args(["--prefix", prefix, "--wait", args.wait.name()]);
+    if let Some(config) = &args.config {
+        genud_cmd.arg("--config").arg(config);
+    }
+    let genud = Spawned::start(
+        "genud",
+        genud_cmd.env("GENU_LOG", "error").stdout(Stdio::null()),
+    )?;
+    if status
+        .next_within(session, Duration::from_secs(20))?
+        .is_none()
+    {
+        bail!("genud sent no status within 20 s");
+    }
+    Ok(genud)
+}
+
+/// The subscriber processes: the first with a recorder's queue, the others a display's.
+fn start_subscribers(
+    genu_bin: &Path,
+    prefix: &str,
+    args: &BenchIpcArgs,
+) -> anyhow::Result<Vec<(Spawned, BufReader<ChildStdout>, usize)>> {
+    let mut subscribers = Vec::with_capacity(args.subscribers);
+    for i in 0..args.subscribers {
+        let buffer = if i == 0 {
+            Topic::KneeLoad.qos().max_buffer
+        } else {
+            args.display_buffer
+        };
+        let (sub, out) = start_subscriber(genu_bin, prefix, buffer)?;
+        subscribers.push((sub, out, buffer));
+    }
+    Ok(subscribers)
+}
+
+/// Stops the publisher; the frames it sent and its worst lateness, ms, from its last line.
+fn stop_replay(mut replay: Spawned) -> anyhow::Result<(u64, f64)> {
+    replay.terminate();
+    replay.wait(Duration::from_secs(10))?;
+    let mut replay_err = String::new();
+    if let Some(mut e) = replay.child.stderr.take() {
+        e.read_to_string(&mut replay_err)?;
+    }
+    parse_replay(&replay_err)
+}
+
+/// genud's newest status, waiting up to 1.5 s for one more.
+fn last_status_of(
+    session: &Session,
+    status: &Inbox<DaemonStatus>,
+) -> anyhow::Result<Option<DaemonStatus>> {
+    let mut last_status = None;
+    if let Some(s) = status.next_within(session, Duration::from_millis(1500))? {
+        last_status = Some(s);
+    }
+    while let Some(s) = status.try_next()? {
+        last_status = Some(s);
+    }
+    Ok(last_status)
+}
+
+/// `genu replay` of the synthetic gait at `rate` Hz, its stderr kept for its last line.
+fn start_replay(genu_bin: &Path, prefix: &str, rate: f64) -> anyhow::Result<Spawned> {
+    Spawned::start(
+        "genu replay",
+        Command::new(genu_bin)
+            .args(["replay", "--synthetic", "--prefix", prefix])
+            .args(["--plate-rate-hz", &rate.to_string()])
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped()),
+    )
+}
+
+/// The worst of every subscriber's percentiles that `f` picks.
+fn worst(
+    per_subscriber: &[SubscriberReport],
+    f: fn(&LatencySummary) -> Percentiles,
+) -> Percentiles {
+    per_subscriber
+        .iter()
+        .map(|s| f(&s.summary))
+        .fold(Percentiles::default(), Percentiles::worst)
+}
+
+/// What watching genud during the run found.
+struct Watched {
+    rss_max_kb: u64,
+    last_status: Option<DaemonStatus>,
+    /// The status windows in which frames flowed.
+    windows: Vec<DaemonStatus>,
+    /// genud's RSS once warm: a fifth into the run, its queues and histograms have been touched.
+    rss_warm_kb: Option<u64>,
+}
+
+/// genud's RSS and status every 200 ms for `seconds`, or until interrupted.
+fn watch(
+    session: &Session,
+    status: &Inbox<DaemonStatus>,
+    pid: i32,
+    seconds: f64,
+    rss_start_kb: u64,
+) -> anyhow::Result<Watched> {
+    let started = Instant::now();
+    let mut rss_max_kb = rss_start_kb;
+    let mut last_status: Option<DaemonStatus> = None;
+    let mut windows: Vec<DaemonStatus> = Vec::new();
+    // genud's RSS once warm: a fifth into the run, its queues and histograms have been touched.
+    let mut rss_warm_kb = None;
+    while started.elapsed().as_secs_f64() < seconds && !session.interrupted() {
+        match session.sleep(Duration::from_millis(200)) {
+            Ok(()) | Err(IpcError::Interrupted) => {}
+            Err(e) => return Err(e.into()),
+        }
+        while let Some(s) = status.try_next()? {
+            // A window in which frames flowed (the first may end before the publisher began).
+            if last_status.is_some_and(|l| s.frames_in > l.frames_in) {
+                windows.push(s);
+            }
+            last_status = Some(s);
+        }
+        let rss = rss_kb(pid).unwrap_or(0);
+        rss_max_kb = rss_max_kb.max(rss);
+        if rss_warm_kb.is_none() && started.elapsed().as_secs_f64() >= 0.2 * seconds {
+            rss_warm_kb = Some(rss);
+        }
+    }
+    Ok(Watched {
+        rss_max_kb,
+        last_status,
+        windows,
+        rss_warm_kb,
+    })
+}
+
+/// Each subscriber's summary, read once it has ended, with what it lost of `frames_sent`.
+fn collect(
+    subscribers: Vec<(Spawned, BufReader<ChildStdout>, usize)>,
+    frames_sent: u64,
+) -> anyhow::Result<Vec<SubscriberReport>> {
+    let mut per_subscriber = Vec::with_capacity(subscribers.len());
+    for (i, (mut sub, mut out, buffer)) in subscribers.into_iter().enumerate() {
+        let mut json = String::new();
+        out.read_to_string(&mut json)?;
+        sub.wait(Duration::from_secs(10))?;
+        let summary: LatencySummary = serde_json::from_str(json.trim())
+            .with_context(|| format!("subscriber {i} printed no summary: {json:?}"))?;
+        per_subscriber.push(SubscriberReport {
+            role: if i == 0 { "recorder" } else { "display" },
+            buffer,
+            lost: summary.lost_of(frames_sent),
+            summary,
+        });
+    }
+    Ok(per_subscriber)
 }
 
 /// The median of some values; 0 for none.

@@ -8,9 +8,9 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 
 use genu_client::formats::csv;
-use genu_schemas::ports::{IpcError, Session};
+use genu_schemas::ports::{Inbox, IpcError, Session};
 use genu_schemas::services::Topic;
-use genu_schemas::{KneeLoadFrame, Leg, StepEvent};
+use genu_schemas::{DaemonStatus, KneeLoadFrame, Leg, StepEvent};
 
 use crate::cli::RecordArgs;
 use crate::command::status;
@@ -28,42 +28,7 @@ pub fn run(args: RecordArgs) -> anyhow::Result<()> {
     };
     let daemon = status::fetch(&session, Duration::from_millis(1500))?;
 
-    let open = |path: &std::path::Path| -> anyhow::Result<BufWriter<File>> {
-        let f = File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
-        Ok(BufWriter::with_capacity(1 << 16, f))
-    };
-    let mut header = vec![
-        ("genu", format!("record {}", env!("CARGO_PKG_VERSION"))),
-        ("prefix", args.prefix.clone()),
-        (
-            "t_s",
-            "plate frame t_ns in seconds (CLOCK_MONOTONIC at acquisition)".to_string(),
-        ),
-    ];
-    match &daemon {
-        Some(s) => {
-            header.push(("config_hash", format!("{:016x}", s.config_hash)));
-            header.push(("body_weight_n", format!("{:.2}", s.body_weight_n)));
-            header.push(("height_m", format!("{:.3}", s.height_m)));
-        }
-        None => header.push((
-            "config_hash",
-            "unknown (no status from genud yet)".to_string(),
-        )),
-    }
-    let mut out = open(&args.out)?;
-    csv::write_header(&mut out, &header)?;
-    writeln!(out, "{}", csv::FRAME_COLUMNS)?;
-    // Flushed at once: the header's presence tells scripts the recorder is subscribed.
-    out.flush()?;
-    let mut steps_out = match &args.steps_out {
-        Some(path) => {
-            let mut w = open(path)?;
-            csv::start_steps(&mut w, &header)?;
-            Some(w)
-        }
-        None => None,
-    };
+    let (mut out, mut steps_out) = open_files(&args, &header(&args.prefix, daemon.as_ref()))?;
 
     let started = Instant::now();
     let mut last_frame_at: Option<Instant> = None;
@@ -91,10 +56,7 @@ pub fn run(args: RecordArgs) -> anyhow::Result<()> {
             }
         }
         if let (Some(inbox), Some(w)) = (&steps, &mut steps_out) {
-            while let Some(step) = inbox.try_next()? {
-                csv::write_step(w, &step, ns_to_s)?;
-                steps_written += 1;
-            }
+            steps_written += write_steps(inbox, w)?;
         }
         if got_any {
             last_frame_at = Some(Instant::now());
@@ -120,10 +82,7 @@ pub fn run(args: RecordArgs) -> anyhow::Result<()> {
     }
     // Steps that arrived with the last frames.
     if let (Some(inbox), Some(w)) = (&steps, &mut steps_out) {
-        while let Some(step) = inbox.try_next()? {
-            csv::write_step(w, &step, ns_to_s)?;
-            steps_written += 1;
-        }
+        steps_written += write_steps(inbox, w)?;
     }
     out.flush()?;
     if let Some(w) = &mut steps_out {
@@ -134,4 +93,70 @@ pub fn run(args: RecordArgs) -> anyhow::Result<()> {
         written * legs.len() as u64
     );
     Ok(())
+}
+
+/// A buffered file for writing.
+fn open(path: &std::path::Path) -> anyhow::Result<BufWriter<File>> {
+    let f = File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
+    Ok(BufWriter::with_capacity(1 << 16, f))
+}
+
+/// frames.csv with its header and columns, flushed, and steps.csv when asked for.
+#[allow(
+    clippy::type_complexity,
+    reason = "the two files, named at the one call"
+)]
+fn open_files(
+    args: &RecordArgs,
+    header: &[(&str, String)],
+) -> anyhow::Result<(BufWriter<File>, Option<BufWriter<File>>)> {
+    let mut out = open(&args.out)?;
+    csv::write_header(&mut out, header)?;
+    writeln!(out, "{}", csv::FRAME_COLUMNS)?;
+    // Flushed at once: the header's presence tells scripts the recorder is subscribed.
+    out.flush()?;
+    let steps_out = match &args.steps_out {
+        Some(path) => {
+            let mut w = open(path)?;
+            csv::start_steps(&mut w, header)?;
+            Some(w)
+        }
+        None => None,
+    };
+    Ok((out, steps_out))
+}
+
+/// The CSV header both files carry: the recorder, the prefix, the time column, and genud's
+/// configuration hash and subject when it has reported.
+fn header(prefix: &str, daemon: Option<&DaemonStatus>) -> Vec<(&'static str, String)> {
+    let mut header = vec![
+        ("genu", format!("record {}", env!("CARGO_PKG_VERSION"))),
+        ("prefix", prefix.to_string()),
+        (
+            "t_s",
+            "plate frame t_ns in seconds (CLOCK_MONOTONIC at acquisition)".to_string(),
+        ),
+    ];
+    match daemon {
+        Some(s) => {
+            header.push(("config_hash", format!("{:016x}", s.config_hash)));
+            header.push(("body_weight_n", format!("{:.2}", s.body_weight_n)));
+            header.push(("height_m", format!("{:.3}", s.height_m)));
+        }
+        None => header.push((
+            "config_hash",
+            "unknown (no status from genud yet)".to_string(),
+        )),
+    }
+    header
+}
+
+/// Writes every step waiting in `inbox` to steps.csv; returns how many.
+fn write_steps(inbox: &Inbox<StepEvent>, w: &mut impl Write) -> anyhow::Result<u64> {
+    let mut n = 0;
+    while let Some(step) = inbox.try_next()? {
+        csv::write_step(w, &step, |ns| ns as f64 * 1e-9)?;
+        n += 1;
+    }
+    Ok(n)
 }

@@ -1,6 +1,7 @@
 //! `genu replay --synthetic`: publishes generated treadmill walking into genud.
 
 use std::io::IsTerminal;
+use std::path::Path;
 
 use anyhow::{Context, bail};
 
@@ -83,65 +84,7 @@ pub fn run(args: ReplayArgs) -> anyhow::Result<()> {
         (None, true) if args.markers => {
             bail!("--markers needs a trial manifest: the synthetic gait has poses, not markers")
         }
-        (Some(path), false) => {
-            let recording = Recording::load(path)?;
-            for note in &recording.notes {
-                eprintln!("replay: {note}");
-            }
-            eprintln!(
-                "replay: {} ({} kg, {} m), announced on P/subject",
-                recording.manifest.trial.name,
-                recording.manifest.subject.mass_kg,
-                recording.manifest.subject.height_m
-            );
-            // Held until the replay ends: a genud that starts later still learns the subject.
-            let announcement = genu_client::live::announce::announce(
-                &session,
-                &recording.manifest.subject_settings(),
-                &path.display().to_string(),
-            )?;
-            eprintln!(
-                "replay: {}",
-                genu_client::live::announce::uptake_line(&announcement)
-            );
-            let duration_s = recording
-                .forces
-                .time_s
-                .last()
-                .zip(recording.markers.time_s.last())
-                .map(|(a, b)| a.max(*b) - recording.time_origin_s);
-            let progress = |s: &ReplayStats, t_s: f64| {
-                if show_progress {
-                    eprint!("{}", progress_line(s, t_s, duration_s));
-                }
-            };
-            let emg = recording.emg_samples();
-            let with_emg = |ports: ReplayPorts| match &recording.emg {
-                Some(e) => {
-                    eprintln!(
-                        "replay: EMG at {} Hz on P/emg, channels {}",
-                        e.rate_hz,
-                        e.labels.join(", ")
-                    );
-                    ports.with_emg(&session, &e.labels)
-                }
-                None => Ok(ports),
-            };
-            if args.markers {
-                let layout = recording
-                    .marker_layout()
-                    .with_context(|| format!("{}: its markers", path.display()))?;
-                let ports = with_emg(ReplayPorts::open_with_markers(&session, layout)?)?;
-                let trial = || replay::with_emg(recording.marker_samples(layout), &emg);
-                replay_trial(&session, &ports, trial, &args, progress)
-            } else {
-                let ports = with_emg(ReplayPorts::open(&session)?)?;
-                let samples = recording.samples();
-                let trial =
-                    || replay::with_emg(samples.iter().copied().map(ReplayItem::from), &emg);
-                replay_trial(&session, &ports, trial, &args, progress)
-            }
-        }
+        (Some(path), false) => replay_recording(&session, path, &args, show_progress)?,
         (None, true) => {
             let ports = ReplayPorts::open(&session)?;
             let cfg = synthetic_config(&args.synthetic)?;
@@ -156,6 +99,77 @@ pub fn run(args: ReplayArgs) -> anyhow::Result<()> {
     if show_progress {
         eprintln!();
     }
+    report(result)
+}
+
+/// A trial manifest's recording, announced on P/subject and replayed, with its EMG and, with
+/// `--markers`, as raw markers under their layout.
+fn replay_recording(
+    session: &Session,
+    path: &Path,
+    args: &ReplayArgs,
+    show_progress: bool,
+) -> anyhow::Result<Result<ReplayStats, IpcError>> {
+    let recording = Recording::load(path)?;
+    for note in &recording.notes {
+        eprintln!("replay: {note}");
+    }
+    eprintln!(
+        "replay: {} ({} kg, {} m), announced on P/subject",
+        recording.manifest.trial.name,
+        recording.manifest.subject.mass_kg,
+        recording.manifest.subject.height_m
+    );
+    // Held until the replay ends: a genud that starts later still learns the subject.
+    let announcement = genu_client::live::announce::announce(
+        session,
+        &recording.manifest.subject_settings(),
+        &path.display().to_string(),
+    )?;
+    eprintln!(
+        "replay: {}",
+        genu_client::live::announce::uptake_line(&announcement)
+    );
+    let duration_s = recording
+        .forces
+        .time_s
+        .last()
+        .zip(recording.markers.time_s.last())
+        .map(|(a, b)| a.max(*b) - recording.time_origin_s);
+    let progress = |s: &ReplayStats, t_s: f64| {
+        if show_progress {
+            eprint!("{}", progress_line(s, t_s, duration_s));
+        }
+    };
+    let emg = recording.emg_samples();
+    let with_emg = |ports: ReplayPorts| match &recording.emg {
+        Some(e) => {
+            eprintln!(
+                "replay: EMG at {} Hz on P/emg, channels {}",
+                e.rate_hz,
+                e.labels.join(", ")
+            );
+            ports.with_emg(session, &e.labels)
+        }
+        None => Ok(ports),
+    };
+    Ok(if args.markers {
+        let layout = recording
+            .marker_layout()
+            .with_context(|| format!("{}: its markers", path.display()))?;
+        let ports = with_emg(ReplayPorts::open_with_markers(session, layout)?)?;
+        let trial = || replay::with_emg(recording.marker_samples(layout), &emg);
+        replay_trial(session, &ports, trial, args, progress)
+    } else {
+        let ports = with_emg(ReplayPorts::open(session)?)?;
+        let samples = recording.samples();
+        let trial = || replay::with_emg(samples.iter().copied().map(ReplayItem::from), &emg);
+        replay_trial(session, &ports, trial, args, progress)
+    })
+}
+
+/// The replay's last line: what was sent, or that it was interrupted.
+fn report(result: Result<ReplayStats, IpcError>) -> anyhow::Result<()> {
     match result {
         Ok(s) => {
             if s.interrupted {

@@ -7,7 +7,7 @@
 //! channel drops its oldest view, so no browser can slow this loop or genud.
 
 use std::io::Write;
-use std::net::TcpListener;
+use std::net::{SocketAddr, TcpListener};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
@@ -43,13 +43,50 @@ fn legs(l: LegsArg) -> LegsShown {
     }
 }
 
-pub fn run(args: ScreenArgs) -> anyhow::Result<()> {
-    let listener = TcpListener::bind(args.listen).with_context(|| {
+/// The whole picture to every browser, with the connection judged from the ages of the last
+/// status and the last step.
+fn publish_view(
+    screen: &mut Screen,
+    hub: &Hub,
+    (last_status, last_step): (Option<Instant>, Instant),
+    prefix: &str,
+) -> anyhow::Result<()> {
+    let connection = Connection::from_ages(last_status.map(|t| t.elapsed()), last_step.elapsed());
+    let view = screen.view(connection, prefix);
+    let json = serde_json::to_string(&view).context("serialising the view")?;
+    hub.publish(Arc::from(json));
+    Ok(())
+}
+
+/// The screen's listening socket, or why it cannot have it.
+fn listen(addr: SocketAddr) -> anyhow::Result<TcpListener> {
+    TcpListener::bind(addr).with_context(|| {
         format!(
-            "cannot listen on {} (is another genu screen serving it? choose another with --listen ADDR:PORT)",
-            args.listen
+            "cannot listen on {addr} (is another genu screen serving it? choose another with --listen ADDR:PORT)"
         )
-    })?;
+    })
+}
+
+/// Where the screen is served, and, when on every network, how to reach it.
+fn print_serving(stdout: &mut impl Write, addr: SocketAddr, prefix: &str) -> std::io::Result<()> {
+    writeln!(
+        stdout,
+        "genu screen: serving {} for prefix {}; Ctrl-C to stop",
+        server::url_of(addr),
+        prefix
+    )?;
+    if addr.ip().is_unspecified() {
+        writeln!(
+            stdout,
+            "genu screen: listening on every network of this machine: open it at this machine's address, port {}",
+            addr.port()
+        )?;
+    }
+    stdout.flush()
+}
+
+pub fn run(args: ScreenArgs) -> anyhow::Result<()> {
+    let listener = listen(args.listen)?;
     let addr = listener.local_addr().context("the listening address")?;
     // The subject file's baselines are in `state` already; its baseline stances go here.
     let (state, mut subject) = displays::initial_state(&args.live)?;
@@ -69,20 +106,7 @@ pub fn run(args: ScreenArgs) -> anyhow::Result<()> {
     server::spawn(listener, Arc::clone(&hub)).context("cannot start the server thread")?;
 
     let mut stdout = std::io::stdout().lock();
-    writeln!(
-        stdout,
-        "genu screen: serving {} for prefix {}; Ctrl-C to stop",
-        server::url_of(addr),
-        args.live.prefix
-    )?;
-    if addr.ip().is_unspecified() {
-        writeln!(
-            stdout,
-            "genu screen: listening on every network of this machine: open it at this machine's address, port {}",
-            addr.port()
-        )?;
-    }
-    stdout.flush()?;
+    print_serving(&mut stdout, addr, &args.live.prefix)?;
 
     let started = Instant::now();
     let mut last_status: Option<Instant> = None;
@@ -121,11 +145,12 @@ pub fn run(args: ScreenArgs) -> anyhow::Result<()> {
             }
         }
         if !arrived.is_empty() || last_view.is_none_or(|t| t.elapsed() >= VIEW_INTERVAL) {
-            let connection =
-                Connection::from_ages(last_status.map(|t| t.elapsed()), last_step.elapsed());
-            let view = screen.view(connection, &args.live.prefix);
-            let json = serde_json::to_string(&view).context("serialising the view")?;
-            hub.publish(Arc::from(json));
+            publish_view(
+                &mut screen,
+                &hub,
+                (last_status, last_step),
+                &args.live.prefix,
+            )?;
             last_view = Some(Instant::now());
         }
         if displays::time_is_up(&args.live, started) || session.interrupted() {

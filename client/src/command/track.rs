@@ -13,7 +13,7 @@ use genu_client::body::marker_sets::{SubjectMeasurements, load_marker_set};
 use genu_client::formats::trial::LabConvention;
 use genu_client::live::track::{CalibrationSource, Tracker};
 use genu_schemas::clock::monotonic_ns;
-use genu_schemas::ports::{IpcError, Session};
+use genu_schemas::ports::{Inbox, IpcError, Session};
 use genu_schemas::{
     KinematicsFrame, MarkerFrame, MarkerLayout, TRACK_RECALIBRATE, TrackRequest, services::Topic,
 };
@@ -36,33 +36,9 @@ pub fn run(args: TrackArgs) -> anyhow::Result<()> {
     }
     let set_name = args.marker_set.as_deref().unwrap_or_default();
     let set = load_marker_set(set_name, std::path::Path::new("."))?;
-    let source = match &args.static_trial {
-        Some(path) => {
-            let lab = match args.lab {
-                LabArg::ZUp => LabConvention::ZUp,
-                LabArg::YUpOpensim => LabConvention::YUpOpenSim,
-            };
-            CalibrationSource::Static {
-                markers: read_static_markers(path, lab)?,
-                file: path.display().to_string(),
-            }
-        }
-        None => CalibrationSource::Live { seconds },
-    };
+    let source = calibration_source(&args, seconds)?;
     // Announced first and held while tracking: genud computes the session for this subject.
-    let _announcement = match &args.subject_settings {
-        Some(path) => {
-            let settings = SubjectSettings::from_file(path)?;
-            let a = genu_client::live::announce::announce(
-                &session,
-                &settings,
-                &path.display().to_string(),
-            )?;
-            eprintln!("track: {}", genu_client::live::announce::uptake_line(&a));
-            Some(a)
-        }
-        None => None,
-    };
+    let _announcement = announce_subject(&session, &args)?;
     // The same file may carry the measurements a Plug-in Gait marker set needs.
     let measurements = match &args.subject_settings {
         Some(path) => SubjectMeasurements::from_file(path)?,
@@ -84,16 +60,7 @@ pub fn run(args: TrackArgs) -> anyhow::Result<()> {
     let result = (|| -> Result<(), IpcError> {
         loop {
             take_layouts(&layouts, &mut tracker)?;
-            while let Some(r) = control.try_next()? {
-                if r.request == TRACK_RECALIBRATE {
-                    let s = if r.seconds.is_finite() && r.seconds > 0.0 {
-                        r.seconds
-                    } else {
-                        seconds
-                    };
-                    eprintln!("track: {}", tracker.recalibrate(s));
-                }
-            }
+            take_requests(&control, &mut tracker, seconds)?;
             while let Some(frame) = markers.try_next()? {
                 let received_ns = monotonic_ns();
                 if tracker.layout_id() != Some(frame.layout_id) {
@@ -125,6 +92,63 @@ pub fn run(args: TrackArgs) -> anyhow::Result<()> {
         Ok(()) | Err(IpcError::Interrupted) => Ok(()),
         Err(e) => Err(e.into()),
     }
+}
+
+/// Where the calibration comes from: the static trial given, or the live stream's first
+/// `seconds`.
+fn calibration_source(args: &TrackArgs, seconds: f64) -> anyhow::Result<CalibrationSource> {
+    Ok(match &args.static_trial {
+        Some(path) => {
+            let lab = match args.lab {
+                LabArg::ZUp => LabConvention::ZUp,
+                LabArg::YUpOpensim => LabConvention::YUpOpenSim,
+            };
+            CalibrationSource::Static {
+                markers: read_static_markers(path, lab)?,
+                file: path.display().to_string(),
+            }
+        }
+        None => CalibrationSource::Live { seconds },
+    })
+}
+
+/// The subject file's subject announced on P/subject, held while tracking.
+fn announce_subject(
+    session: &Session,
+    args: &TrackArgs,
+) -> anyhow::Result<Option<genu_client::live::announce::Announcement>> {
+    Ok(match &args.subject_settings {
+        Some(path) => {
+            let settings = SubjectSettings::from_file(path)?;
+            let a = genu_client::live::announce::announce(
+                session,
+                &settings,
+                &path.display().to_string(),
+            )?;
+            eprintln!("track: {}", genu_client::live::announce::uptake_line(&a));
+            Some(a)
+        }
+        None => None,
+    })
+}
+
+/// Recalibrates on each request waiting on `control` (for `r.seconds`, else `seconds`).
+fn take_requests(
+    control: &Inbox<TrackRequest>,
+    tracker: &mut Tracker,
+    seconds: f64,
+) -> Result<(), IpcError> {
+    while let Some(r) = control.try_next()? {
+        if r.request == TRACK_RECALIBRATE {
+            let s = if r.seconds.is_finite() && r.seconds > 0.0 {
+                r.seconds
+            } else {
+                seconds
+            };
+            eprintln!("track: {}", tracker.recalibrate(s));
+        }
+    }
+    Ok(())
 }
 
 fn take_layouts(
