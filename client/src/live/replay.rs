@@ -216,29 +216,7 @@ pub fn replay<S: Into<ReplayItem>>(
             }
             last_check = now;
         }
-        match sample {
-            ReplayItem::Trial(TrialSample::Plates(mut f)) => {
-                // The EMG of this instant and before goes first, as offline order has it.
-                emg.flush(&mut stats)?;
-                f.t_ns = stamp;
-                ports.plates.send(f)?;
-                stats.plates_sent += 1;
-            }
-            ReplayItem::Trial(TrialSample::Kinematics(mut f)) => {
-                f.t_ns = stamp;
-                ports.kinematics.send(f)?;
-                stats.kinematics_sent += 1;
-            }
-            ReplayItem::Markers(mut f) => {
-                // Only a replay opened with markers makes marker items.
-                if let Some(m) = &ports.markers {
-                    f.t_ns = stamp;
-                    m.frames.send(f)?;
-                    stats.markers_sent += 1;
-                }
-            }
-            ReplayItem::Emg(_) => {}
-        }
+        send(ports, sample, stamp, &mut emg, &mut stats)?;
         if now - last_progress >= 1_000_000_000 {
             if let Some(m) = &ports.markers {
                 m.layout.send(m.current)?;
@@ -301,6 +279,41 @@ impl<'a> EmgBatch<'a> {
         );
         Ok(())
     }
+}
+
+/// Sends one paced item, re-stamped `stamp`, on its port; a plate frame takes the EMG batch
+/// out first, as offline order has it. EMG items are batched before pacing, not sent here.
+fn send(
+    ports: &ReplayPorts,
+    sample: ReplayItem,
+    stamp: u64,
+    emg: &mut EmgBatch<'_>,
+    stats: &mut ReplayStats,
+) -> Result<(), IpcError> {
+    match sample {
+        ReplayItem::Trial(TrialSample::Plates(mut f)) => {
+            // The EMG of this instant and before goes first, as offline order has it.
+            emg.flush(stats)?;
+            f.t_ns = stamp;
+            ports.plates.send(f)?;
+            stats.plates_sent += 1;
+        }
+        ReplayItem::Trial(TrialSample::Kinematics(mut f)) => {
+            f.t_ns = stamp;
+            ports.kinematics.send(f)?;
+            stats.kinematics_sent += 1;
+        }
+        ReplayItem::Markers(mut f) => {
+            // Only a replay opened with markers makes marker items.
+            if let Some(m) = &ports.markers {
+                f.t_ns = stamp;
+                m.frames.send(f)?;
+                stats.markers_sent += 1;
+            }
+        }
+        ReplayItem::Emg(_) => {}
+    }
+    Ok(())
 }
 
 /// True when a sleep was cut short by SIGINT/SIGTERM; other errors pass on.

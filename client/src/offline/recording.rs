@@ -130,27 +130,7 @@ impl Recording {
         let markers_path = base.join(&manifest.trial.markers);
         let forces_path = base.join(&manifest.trial.forces);
         let mut notes = Vec::new();
-        let (markers, bundled_forces) = match read_markers(&markers_path, lab)? {
-            Loaded::Markers(m) => (m, None),
-            Loaded::Both(m, f, n) => {
-                notes.extend(n);
-                (m, Some(f))
-            }
-        };
-        let forces = match bundled_forces {
-            Some(f) if forces_path == markers_path => f,
-            _ => {
-                let (f, n) = read_forces(&forces_path, lab)?;
-                notes.extend(n);
-                f
-            }
-        };
-        if forces.plates.len() > MAX_PLATES {
-            return Err(RecordingError::TooManyPlates {
-                file: forces_path.display().to_string(),
-                count: forces.plates.len(),
-            });
-        }
+        let (markers, forces) = read_walking(&markers_path, &forces_path, lab, &mut notes)?;
         let static_path = manifest
             .trial
             .static_trial
@@ -344,6 +324,38 @@ impl Recording {
             })
         })
     }
+}
+
+/// The walking trial's markers and forces (the same C3D's, when the manifest names one file
+/// for both), with the readers' notes; more plates than genu carries is an error.
+fn read_walking(
+    markers_path: &Path,
+    forces_path: &Path,
+    lab: LabConvention,
+    notes: &mut Vec<String>,
+) -> Result<(MarkerData, ForceData), RecordingError> {
+    let (markers, bundled_forces) = match read_markers(markers_path, lab)? {
+        Loaded::Markers(m) => (m, None),
+        Loaded::Both(m, f, n) => {
+            notes.extend(n);
+            (m, Some(f))
+        }
+    };
+    let forces = match bundled_forces {
+        Some(f) if forces_path == markers_path => f,
+        _ => {
+            let (f, n) = read_forces(forces_path, lab)?;
+            notes.extend(n);
+            f
+        }
+    };
+    if forces.plates.len() > MAX_PLATES {
+        return Err(RecordingError::TooManyPlates {
+            file: forces_path.display().to_string(),
+            count: forces.plates.len(),
+        });
+    }
+    Ok((markers, forces))
 }
 
 /// The next frame of a recording, by index into its plate or marker series.
