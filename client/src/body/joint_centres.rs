@@ -847,17 +847,7 @@ pub fn calibrate(
     if mode != CalibrationMode::Functional {
         match Calibration::from_static(set.clone(), static_frames, names) {
             Ok(calibration) => {
-                let mut notes = vec![format!(
-                    "calibration ({tag}): pelvis: hip centres by the marker set's model"
-                )];
-                for leg in Leg::BOTH {
-                    for seg in ["thigh", "shank", "foot"] {
-                        notes.push(format!(
-                            "calibration ({tag}): {} {seg}: the landmarks in {source}",
-                            leg.name()
-                        ));
-                    }
-                }
+                let notes = static_notes(tag, source);
                 return Ok(FunctionalCalibration { calibration, notes });
             }
             Err(e) if mode == CalibrationMode::Static => return Err(e.into()),
@@ -867,7 +857,7 @@ pub fn calibrate(
     }
     let pelvis_motion: Vec<Option<(RigidPose, [Vector3<f64>; 2])>> =
         motion_frames.iter().map(|f| pelvis_in(&set, f)).collect();
-    let pelvis_poses: Vec<Option<RigidPose>> = pelvis_motion
+    let pelvis_poses = pelvis_motion
         .iter()
         .map(|p| p.map(|(pose, _)| pose))
         .collect();
@@ -892,17 +882,32 @@ pub fn calibrate(
     let any_score_hip = [&right, &left]
         .iter()
         .any(|r| matches!(r, LegOutcome::Calibrated(r) if r.score_hip));
-    let pelvis_note = if any_score_hip {
-        "hip centres by SCoRE where the hip moved enough (see the thighs)"
-    } else if set.hip_centres_m.is_some() {
-        "hip centres given by the marker set"
-    } else {
-        "hip centres by Harrington 2007"
-    };
-    let mut notes = vec![format!("calibration ({tag}): pelvis: {pelvis_note}")];
+    let mut notes = vec![format!(
+        "calibration ({tag}): pelvis: {}",
+        pelvis_note(any_score_hip, &set)
+    )];
+    let (landmarks, hips_pelvis_m) = take_legs(&ctx, [right, left], &mut notes);
+    let mut set = set;
+    if any_score_hip {
+        // Both or neither, as the marker set gives them: the other leg keeps its model's.
+        set.hip_centres_m = Some(hips_pelvis_m.map(Into::into));
+    }
+    Ok(FunctionalCalibration {
+        calibration: Calibration::from_landmarks(set, landmarks),
+        notes,
+    })
+}
+
+/// Each leg's landmarks (none for a leg skipped) and hip centre in the pelvis frame (a
+/// skipped leg's from the hip model), with the legs' notes added to `notes`.
+fn take_legs(
+    ctx: &Context<'_>,
+    outcomes: [LegOutcome; 2],
+    notes: &mut Vec<String>,
+) -> ([Option<LegLandmarks>; 2], [Vector3<f64>; 2]) {
     let mut landmarks = [None, None];
     let mut hips_pelvis_m = [Vector3::zeros(); 2];
-    for (leg, result) in Leg::BOTH.into_iter().zip([right, left]) {
+    for (leg, result) in Leg::BOTH.into_iter().zip(outcomes) {
         match result {
             LegOutcome::Calibrated(r) => {
                 notes.extend(r.notes);
@@ -918,15 +923,34 @@ pub fn calibrate(
             }
         }
     }
-    let mut set = set;
+    (landmarks, hips_pelvis_m)
+}
+
+/// Where the hip centres in the pelvis came from.
+fn pelvis_note(any_score_hip: bool, set: &MarkerSet) -> &'static str {
     if any_score_hip {
-        // Both or neither, as the marker set gives them: the other leg keeps its model's.
-        set.hip_centres_m = Some(hips_pelvis_m.map(Into::into));
+        "hip centres by SCoRE where the hip moved enough (see the thighs)"
+    } else if set.hip_centres_m.is_some() {
+        "hip centres given by the marker set"
+    } else {
+        "hip centres by Harrington 2007"
     }
-    Ok(FunctionalCalibration {
-        calibration: Calibration::from_landmarks(set, landmarks),
-        notes,
-    })
+}
+
+/// The notes of a calibration whose every landmark came from `source`.
+fn static_notes(tag: &str, source: &str) -> Vec<String> {
+    let mut notes = vec![format!(
+        "calibration ({tag}): pelvis: hip centres by the marker set's model"
+    )];
+    for leg in Leg::BOTH {
+        for seg in ["thigh", "shank", "foot"] {
+            notes.push(format!(
+                "calibration ({tag}): {} {seg}: the landmarks in {source}",
+                leg.name()
+            ));
+        }
+    }
+    notes
 }
 
 /// A leg calibrated, or left uncalibrated with the note that says why.
