@@ -3,6 +3,7 @@
 //! curves with their envelope bands; under them, the summary. Drawn by plotters into an RGB
 //! buffer and returned as the PNG's bytes.
 
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
 use genu_schemas::Leg;
@@ -206,6 +207,33 @@ fn draw_step_legend(area: &Area, text_px: u32) -> Result<(), ReportError> {
     Ok(())
 }
 
+/// A chart of the report over two `f64` axes.
+type Chart<'a, 'b> =
+    ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// A chart over `x` × `y` with the report's caption, margins and label areas.
+fn chart<'a, 'b>(
+    area: &'a Area<'b>,
+    caption: String,
+    text_px: u32,
+    x: std::ops::Range<f64>,
+    y: std::ops::Range<f64>,
+) -> Result<Chart<'a, 'b>, ReportError> {
+    ChartBuilder::on(area)
+        .caption(caption, (FONT, text_px + 2))
+        .margin(text_px / 2 + 4)
+        .x_label_area_size(text_px * 2 + 6)
+        .y_label_area_size(text_px * 4)
+        .build_cartesian_2d(x, y)
+        .map_err(draw_err)
+}
+
+/// `text` in the report's font at `at` in `area`, where a chart has nothing to draw.
+fn note(area: &Area, text: &str, text_px: u32, at: (i32, i32)) -> Result<(), ReportError> {
+    area.draw_text(text, &(FONT, text_px).into_font().color(&BLACK), at)
+        .map_err(draw_err)
+}
+
 fn draw_steps(
     area: &Area,
     summary: &SessionSummary,
@@ -227,16 +255,8 @@ fn draw_steps(
             .chain(target)
             .chain(band.into_iter().flat_map(|(a, b)| [a, b])),
     );
-    let mut chart = ChartBuilder::on(area)
-        .caption(
-            format!("{} leg: {} per step", leg.name(), summary.metric.name()),
-            (FONT, text_px + 2),
-        )
-        .margin(text_px / 2 + 4)
-        .x_label_area_size(text_px * 2 + 6)
-        .y_label_area_size(text_px * 4)
-        .build_cartesian_2d(x_min..x_max, y_min..y_max)
-        .map_err(draw_err)?;
+    let caption = format!("{} leg: {} per step", leg.name(), summary.metric.name());
+    let mut chart = chart(area, caption, text_px, x_min..x_max, y_min..y_max)?;
     chart
         .configure_mesh()
         .x_desc("step")
@@ -287,15 +307,8 @@ fn draw_steps(
         chart.draw_series(points).map_err(draw_err)?;
     }
     if l.steps.is_empty() {
-        area.draw_text(
-            "no steps",
-            &(FONT, text_px).into_font().color(&BLACK),
-            (
-                area.dim_in_pixel().0 as i32 / 2,
-                area.dim_in_pixel().1 as i32 / 2,
-            ),
-        )
-        .map_err(draw_err)?;
+        let (w, h) = area.dim_in_pixel();
+        note(area, "no steps", text_px, (w as i32 / 2, h as i32 / 2))?;
     }
     Ok(())
 }
@@ -309,16 +322,9 @@ fn draw_curves(area: &Area, c: &LegCurves, leg: Leg, text_px: u32) -> Result<(),
             .chain(&c.medial_n)
             .copied()
     }));
-    let mut chart = ChartBuilder::on(area)
-        .caption(
-            format!("{} leg: medial force over stance", leg.name()),
-            (FONT, text_px + 2),
-        )
-        .margin(text_px / 2 + 4)
-        .x_label_area_size(text_px * 2 + 6)
-        .y_label_area_size(text_px * 4)
-        .build_cartesian_2d(0.0..100.0, y_min.min(0.0)..y_max + 0.25 * (y_max - y_min))
-        .map_err(draw_err)?;
+    let caption = format!("{} leg: medial force over stance", leg.name());
+    let y = y_min.min(0.0)..y_max + 0.25 * (y_max - y_min);
+    let mut chart = chart(area, caption, text_px, 0.0..100.0, y)?;
     chart
         .configure_mesh()
         .x_desc("% stance")
@@ -371,12 +377,8 @@ fn draw_curves(area: &Area, c: &LegCurves, leg: Leg, text_px: u32) -> Result<(),
             .legend(move |(x, y)| PathElement::new([(x, y), (x + 18, y)], colour.stroke_width(2)));
     }
     if all.iter().all(Option::is_none) {
-        area.draw_text(
-            "no stance frames for these steps",
-            &(FONT, text_px).into_font().color(&BLACK),
-            (text_px as i32 * 5, area.dim_in_pixel().1 as i32 / 2),
-        )
-        .map_err(draw_err)?;
+        let at = (text_px as i32 * 5, area.dim_in_pixel().1 as i32 / 2);
+        note(area, "no stance frames for these steps", text_px, at)?;
         return Ok(());
     }
     chart
