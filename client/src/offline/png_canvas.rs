@@ -3,6 +3,9 @@
 
 use std::sync::OnceLock;
 
+use plotters::coord::Shift;
+use plotters::coord::types::RangedCoordf64;
+use plotters::prelude::*;
 use plotters::style::FontStyle;
 
 /// The smallest PNG genu draws, (width, height) px: below it the text no longer fits.
@@ -43,4 +46,26 @@ pub fn encode_rgb(rgb: &[u8], width: u32, height: u32) -> Result<Vec<u8>, String
     writer.write_image_data(rgb).map_err(|e| e.to_string())?;
     writer.finish().map_err(|e| e.to_string())?;
     Ok(png_bytes)
+}
+
+/// A chart of a genu PNG over two `f64` axes.
+pub type Chart<'a, 'b> =
+    ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// A chart over `x` × `y` with the caption, margins and label areas every genu plot uses,
+/// sized to the text; `Err` is plotters' message.
+pub fn chart<'a, 'b>(
+    area: &'a DrawingArea<BitMapBackend<'b>, Shift>,
+    caption: String,
+    text_px: u32,
+    x: std::ops::Range<f64>,
+    y: std::ops::Range<f64>,
+) -> Result<Chart<'a, 'b>, String> {
+    ChartBuilder::on(area)
+        .caption(caption, (FONT, text_px + 2))
+        .margin(text_px / 2 + 4)
+        .x_label_area_size(text_px * 2 + 6)
+        .y_label_area_size(text_px * 4)
+        .build_cartesian_2d(x, y)
+        .map_err(|e| e.to_string())
 }

@@ -3,7 +3,6 @@
 //! curves with their envelope bands; under them, the summary. Drawn by plotters into an RGB
 //! buffer and returned as the PNG's bytes.
 
-use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
 use genu_schemas::Leg;
@@ -36,7 +35,7 @@ fn check_size((width, height): (u32, u32)) -> Result<(), ReportError> {
     }
 }
 
-use crate::offline::png_canvas::FONT;
+use crate::offline::png_canvas::{FONT, chart};
 const BASELINE_COLOUR: RGBColor = RGBColor(0x1f, 0x60, 0xc4);
 const RETRAINED_COLOUR: RGBColor = RGBColor(0xd9, 0x5f, 0x02);
 const TARGET_COLOUR: RGBColor = RGBColor(0x1b, 0x9e, 0x3e);
@@ -207,27 +206,6 @@ fn draw_step_legend(area: &Area, text_px: u32) -> Result<(), ReportError> {
     Ok(())
 }
 
-/// A chart of the report over two `f64` axes.
-type Chart<'a, 'b> =
-    ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
-
-/// A chart over `x` × `y` with the report's caption, margins and label areas.
-fn chart<'a, 'b>(
-    area: &'a Area<'b>,
-    caption: String,
-    text_px: u32,
-    x: std::ops::Range<f64>,
-    y: std::ops::Range<f64>,
-) -> Result<Chart<'a, 'b>, ReportError> {
-    ChartBuilder::on(area)
-        .caption(caption, (FONT, text_px + 2))
-        .margin(text_px / 2 + 4)
-        .x_label_area_size(text_px * 2 + 6)
-        .y_label_area_size(text_px * 4)
-        .build_cartesian_2d(x, y)
-        .map_err(draw_err)
-}
-
 /// `text` in the report's font at `at` in `area`, where a chart has nothing to draw.
 fn note(area: &Area, text: &str, text_px: u32, at: (i32, i32)) -> Result<(), ReportError> {
     area.draw_text(text, &(FONT, text_px).into_font().color(&BLACK), at)
@@ -256,7 +234,7 @@ fn draw_steps(
             .chain(band.into_iter().flat_map(|(a, b)| [a, b])),
     );
     let caption = format!("{} leg: {} per step", leg.name(), summary.metric.name());
-    let mut chart = chart(area, caption, text_px, x_min..x_max, y_min..y_max)?;
+    let mut chart = chart(area, caption, text_px, x_min..x_max, y_min..y_max).map_err(draw_err)?;
     chart
         .configure_mesh()
         .x_desc("step")
@@ -324,7 +302,7 @@ fn draw_curves(area: &Area, c: &LegCurves, leg: Leg, text_px: u32) -> Result<(),
     }));
     let caption = format!("{} leg: medial force over stance", leg.name());
     let y = y_min.min(0.0)..y_max + 0.25 * (y_max - y_min);
-    let mut chart = chart(area, caption, text_px, 0.0..100.0, y)?;
+    let mut chart = chart(area, caption, text_px, 0.0..100.0, y).map_err(draw_err)?;
     chart
         .configure_mesh()
         .x_desc("% stance")

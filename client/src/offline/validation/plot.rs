@@ -5,7 +5,7 @@
 use plotters::prelude::*;
 
 use super::{Compartment, Estimator, LegCurves, ReferenceSample, Validation};
-use crate::offline::png_canvas::{FONT, encode_rgb, register_font, size_in_range};
+use crate::offline::png_canvas::{FONT, chart, encode_rgb, register_font, size_in_range};
 
 const GENU_COLOUR: RGBColor = RGBColor(31, 119, 180);
 const EXTERNAL_COLOUR: RGBColor = RGBColor(230, 130, 20);
@@ -80,6 +80,24 @@ fn time_span(validation: &Validation) -> (f64, f64) {
     (from - margin, to + margin)
 }
 
+/// The panel's force axis: from 0 (or below, for a negative force) to a tenth above the
+/// largest of the curves and the band, and at least 110 N.
+fn y_range(genu: &[(f64, f64)], truth: &[(f64, f64)], band: Option<&[(f64, f64)]>) -> (f64, f64) {
+    let y_max = genu
+        .iter()
+        .chain(truth)
+        .chain(band.into_iter().flatten())
+        .map(|p| p.1)
+        .fold(100.0_f64, f64::max)
+        * 1.1;
+    let y_min = genu
+        .iter()
+        .chain(truth)
+        .map(|p| p.1)
+        .fold(0.0_f64, f64::min);
+    (y_min, y_max)
+}
+
 fn draw_panel(
     area: &Area,
     validation: &Validation,
@@ -97,25 +115,9 @@ fn draw_panel(
         .map(|s| (s.t_s, compartment.reference_n(s)))
         .collect();
     let band = (compartment == Compartment::Medial).then(|| envelope_band(curves, t0, t1));
-    let y_max = genu
-        .iter()
-        .chain(&truth)
-        .chain(band.iter().flatten())
-        .map(|p| p.1)
-        .fold(100.0_f64, f64::max)
-        * 1.1;
-    let y_min = genu
-        .iter()
-        .chain(&truth)
-        .map(|p| p.1)
-        .fold(0.0_f64, f64::min);
-    let mut chart = ChartBuilder::on(area)
-        .caption(caption(validation, compartment), (FONT, text_px + 2))
-        .margin(text_px / 2 + 4)
-        .x_label_area_size(text_px * 2 + 6)
-        .y_label_area_size(text_px * 4)
-        .build_cartesian_2d(t0..t1, y_min..y_max)
-        .map_err(draw_err)?;
+    let (y_min, y_max) = y_range(&genu, &truth, band.as_deref());
+    let title = caption(validation, compartment);
+    let mut chart = chart(area, title, text_px, t0..t1, y_min..y_max)?;
     chart
         .configure_mesh()
         .x_desc("s")
