@@ -1085,6 +1085,33 @@ fn model_output_groups(
     Ok((point_output, groups))
 }
 
+/// One empty series per model output the layout names, in point order.
+fn empty_outputs(l: &Layout) -> Vec<ModelOutput> {
+    l.point_output
+        .iter()
+        .zip(&l.labels)
+        .filter_map(|(g, label)| {
+            let (group, unit) = l.output_groups.get((*g)?)?;
+            Some(ModelOutput {
+                label: label.clone(),
+                group: group.clone(),
+                unit: unit.clone(),
+                values: Vec::with_capacity(l.frames),
+            })
+        })
+        .collect()
+}
+
+/// The labels of the points that are markers (not model outputs), in point order.
+fn marker_labels(l: &Layout) -> Vec<String> {
+    l.labels
+        .iter()
+        .zip(&l.point_output)
+        .filter(|(_, g)| g.is_none())
+        .map(|(label, _)| label.clone())
+        .collect()
+}
+
 /// Decodes the data section: markers (m, invalid → NaN), the model outputs (as stored), and
 /// scaled analog channels `analog[channel][sample]`. The caller has checked that every frame
 /// is present.
@@ -1105,27 +1132,8 @@ fn read_frames(b: &Bytes<'_>, l: &Layout) -> (MarkerData, Vec<ModelOutput>, Vec<
     let mut time_s = Vec::with_capacity(l.frames);
     let samples = l.frames * l.samples_per_frame;
     let mut analog = vec![Vec::with_capacity(samples); l.channels];
-    let mut outputs: Vec<ModelOutput> = l
-        .point_output
-        .iter()
-        .zip(&l.labels)
-        .filter_map(|(g, label)| {
-            let (group, unit) = l.output_groups.get((*g)?)?;
-            Some(ModelOutput {
-                label: label.clone(),
-                group: group.clone(),
-                unit: unit.clone(),
-                values: Vec::with_capacity(l.frames),
-            })
-        })
-        .collect();
-    let marker_labels: Vec<String> = l
-        .labels
-        .iter()
-        .zip(&l.point_output)
-        .filter(|(_, g)| g.is_none())
-        .map(|(label, _)| label.clone())
-        .collect();
+    let mut outputs = empty_outputs(l);
+    let marker_labels = marker_labels(l);
     for f in 0..l.frames {
         let start = l.data_offset + f * l.frame_bytes();
         time_s.push(t0 + f as f64 / l.point_rate_hz);
