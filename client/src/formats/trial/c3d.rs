@@ -263,48 +263,7 @@ impl<'a> Params<'a> {
                 // unsigned_abs: −128 is a valid group id whose negation overflows i8.
                 groups.push((id.unsigned_abs(), name));
             } else {
-                let field = name.clone();
-                let kind = bytes.i8(link + 2, &field)?;
-                if !matches!(kind, -1 | 1 | 2 | 4) {
-                    return Err(bytes.err(link + 2, &field, format!("unknown data type {kind}")));
-                }
-                let ndims = usize::from(bytes.u8(link + 3, &field)?);
-                let dims: Vec<usize> = bytes
-                    .slice(link + 4, ndims, &field)?
-                    .iter()
-                    .map(|&d| usize::from(d))
-                    .collect();
-                let data_offset = link + 4 + ndims;
-                // Up to 255 dimensions of up to 255 each: the product can overflow.
-                let count = dims.iter().try_fold(1usize, |a, &d| a.checked_mul(d));
-                let size = count.and_then(|c| c.checked_mul(usize::from(kind.unsigned_abs())));
-                let (Some(count), Some(size)) = (count, size) else {
-                    return Err(bytes.err(
-                        link + 3,
-                        &field,
-                        format!("dimensions {dims:?} overflow"),
-                    ));
-                };
-                if data_offset.checked_add(size).is_none_or(|end| end > bound) {
-                    return Err(bytes.err(
-                        data_offset,
-                        &field,
-                        format!(
-                            "{size} bytes of values run past byte {bound}: truncated or corrupt"
-                        ),
-                    ));
-                }
-                raw.push((
-                    id.unsigned_abs(),
-                    Param {
-                        group: String::new(),
-                        name,
-                        kind,
-                        dims,
-                        data_offset,
-                        count,
-                    },
-                ));
+                raw.push((id.unsigned_abs(), read_param(bytes, link, name, bound)?));
             }
             if next == 0 {
                 break;
@@ -455,6 +414,50 @@ impl<'a> Params<'a> {
         }
         Ok(Some(out))
     }
+}
+
+/// One parameter's entry after its name (`link` is where its offset to the next entry is):
+/// its type, dimensions and where its values are, checked against the section's `bound`.
+/// Its group is filled in once every group is known.
+fn read_param(
+    bytes: &Bytes<'_>,
+    link: usize,
+    name: String,
+    bound: usize,
+) -> Result<Param, ReadError> {
+    let field = name.clone();
+    let kind = bytes.i8(link + 2, &field)?;
+    if !matches!(kind, -1 | 1 | 2 | 4) {
+        return Err(bytes.err(link + 2, &field, format!("unknown data type {kind}")));
+    }
+    let ndims = usize::from(bytes.u8(link + 3, &field)?);
+    let dims: Vec<usize> = bytes
+        .slice(link + 4, ndims, &field)?
+        .iter()
+        .map(|&d| usize::from(d))
+        .collect();
+    let data_offset = link + 4 + ndims;
+    // Up to 255 dimensions of up to 255 each: the product can overflow.
+    let count = dims.iter().try_fold(1usize, |a, &d| a.checked_mul(d));
+    let size = count.and_then(|c| c.checked_mul(usize::from(kind.unsigned_abs())));
+    let (Some(count), Some(size)) = (count, size) else {
+        return Err(bytes.err(link + 3, &field, format!("dimensions {dims:?} overflow")));
+    };
+    if data_offset.checked_add(size).is_none_or(|end| end > bound) {
+        return Err(bytes.err(
+            data_offset,
+            &field,
+            format!("{size} bytes of values run past byte {bound}: truncated or corrupt"),
+        ));
+    }
+    Ok(Param {
+        group: String::new(),
+        name,
+        kind,
+        dims,
+        data_offset,
+        count,
+    })
 }
 
 /// Bytes as text, one char per byte (C3D predates UTF-8; Latin-1 never fails).
