@@ -155,6 +155,75 @@ struct LegCalibration {
     foot_offset: Matrix3<f64>,
 }
 
+impl LegCalibration {
+    /// The thigh's, shank's and foot's poses in one frame of markers, with the hip centre
+    /// from the pelvis; `s` is the side sign. A segment whose markers or joint are missing
+    /// has none.
+    fn poses(&self, frame: &[[f64; 3]], hip: Option<Vector3<f64>>, s: f64) -> [Option<Pose>; 3] {
+        let c = self;
+        let thigh = c.thigh.track(frame);
+        let shank = c.shank.track(frame);
+        let foot = c.foot.track(frame);
+        let at =
+            |t: &Option<(Matrix3<f64>, Vector3<f64>)>, p: &Vector3<f64>| t.map(|(r, o)| r * p + o);
+
+        // Thigh: origin at the hip centre, y from the knee centre to the hip centre, z along
+        // the epicondyles (lateral − medial is to the right on the right leg).
+        let thigh_pose = match (
+            hip,
+            at(&thigh, &c.thigh_knee_lat),
+            at(&thigh, &c.thigh_knee_med),
+        ) {
+            (Some(hjc), Some(lat), Some(med)) => {
+                let kjc = 0.5 * (lat + med);
+                segment_rotation(hjc - kjc, s * (lat - med)).map(|r| Pose {
+                    origin_m: hjc,
+                    rotation: r,
+                })
+            }
+            _ => None,
+        };
+
+        // Shank: origin at the knee centre, y from the ankle centre to the knee centre, z along
+        // the knee's epicondylar axis carried by the shank cluster, not the malleoli: the
+        // transmalleolar axis is externally rotated some 20–30° by tibial torsion, which
+        // would rotate the knee's frontal plane and mix KFM into KAM.
+        let shank_pose = match (
+            at(&shank, &c.shank_knee_lat),
+            at(&shank, &c.shank_knee_med),
+            at(&shank, &c.shank_ankle_lat),
+            at(&shank, &c.shank_ankle_med),
+        ) {
+            (Some(klat), Some(kmed), Some(alat), Some(amed)) => {
+                let kjc = 0.5 * (klat + kmed);
+                let ajc = 0.5 * (alat + amed);
+                segment_rotation(kjc - ajc, s * (klat - kmed)).map(|r| Pose {
+                    origin_m: kjc,
+                    rotation: r,
+                })
+            }
+            _ => None,
+        };
+
+        let foot_pose = match (
+            at(&foot, &c.foot_ankle_centre),
+            at(&foot, &c.foot_heel),
+            at(&foot, &c.foot_toe),
+            at(&foot, &c.foot_ankle_lat),
+            at(&foot, &c.foot_ankle_med),
+        ) {
+            (Some(ajc), Some(heel), Some(toe), Some(lat), Some(med)) => {
+                foot_rotation(toe - heel, s * (lat - med)).map(|r| Pose {
+                    origin_m: ajc,
+                    rotation: r * c.foot_offset,
+                })
+            }
+            _ => None,
+        };
+        [thigh_pose, shank_pose, foot_pose]
+    }
+}
+
 /// One leg's landmarks, each in the technical frame of the cluster that carries it: what
 /// [`Calibration::from_static`] finds in a static trial, found another way (functional joint
 /// centres and axes, `crate::body::joint_centres`). The shapes list the cluster markers' positions in
@@ -597,72 +666,12 @@ impl Calibration {
             let Some(c) = &legs[leg.index()] else {
                 continue;
             };
-            let s = leg.side_sign();
             let [thigh_seg, shank_seg, foot_seg] = Segment::of_leg(leg);
             let hip = pelvis_pose.as_ref().map(|(_, h)| h[leg.index()]);
-            let thigh = c.thigh.track(frame);
-            let shank = c.shank.track(frame);
-            let foot = c.foot.track(frame);
-            let at = |t: &Option<(Matrix3<f64>, Vector3<f64>)>, p: &Vector3<f64>| {
-                t.map(|(r, o)| r * p + o)
-            };
-
-            // Thigh: origin at the hip centre, y from the knee centre to the hip centre, z along
-            // the epicondyles (lateral − medial is to the right on the right leg).
-            let thigh_pose = match (
-                hip,
-                at(&thigh, &c.thigh_knee_lat),
-                at(&thigh, &c.thigh_knee_med),
-            ) {
-                (Some(hjc), Some(lat), Some(med)) => {
-                    let kjc = 0.5 * (lat + med);
-                    segment_rotation(hjc - kjc, s * (lat - med)).map(|r| Pose {
-                        origin_m: hjc,
-                        rotation: r,
-                    })
-                }
-                _ => None,
-            };
-            put(thigh_seg, thigh_pose);
-
-            // Shank: origin at the knee centre, y from the ankle centre to the knee centre, z along
-            // the knee's epicondylar axis carried by the shank cluster, not the malleoli: the
-            // transmalleolar axis is externally rotated some 20–30° by tibial torsion, which
-            // would rotate the knee's frontal plane and mix KFM into KAM.
-            let shank_pose = match (
-                at(&shank, &c.shank_knee_lat),
-                at(&shank, &c.shank_knee_med),
-                at(&shank, &c.shank_ankle_lat),
-                at(&shank, &c.shank_ankle_med),
-            ) {
-                (Some(klat), Some(kmed), Some(alat), Some(amed)) => {
-                    let kjc = 0.5 * (klat + kmed);
-                    let ajc = 0.5 * (alat + amed);
-                    segment_rotation(kjc - ajc, s * (klat - kmed)).map(|r| Pose {
-                        origin_m: kjc,
-                        rotation: r,
-                    })
-                }
-                _ => None,
-            };
-            put(shank_seg, shank_pose);
-
-            let foot_pose = match (
-                at(&foot, &c.foot_ankle_centre),
-                at(&foot, &c.foot_heel),
-                at(&foot, &c.foot_toe),
-                at(&foot, &c.foot_ankle_lat),
-                at(&foot, &c.foot_ankle_med),
-            ) {
-                (Some(ajc), Some(heel), Some(toe), Some(lat), Some(med)) => {
-                    foot_rotation(toe - heel, s * (lat - med)).map(|r| Pose {
-                        origin_m: ajc,
-                        rotation: r * c.foot_offset,
-                    })
-                }
-                _ => None,
-            };
-            put(foot_seg, foot_pose);
+            let [thigh, shank, foot] = c.poses(frame, hip, leg.side_sign());
+            put(thigh_seg, thigh);
+            put(shank_seg, shank);
+            put(foot_seg, foot);
         }
         out
     }
