@@ -4,11 +4,12 @@
 
 use std::path::{Path, PathBuf};
 
-use genu_client::analysis;
-use genu_client::recording::Recording;
-use genu_client::replay::TrialSample;
-use genu_client::trial::Table;
-use genu_client::trial::mot::{parse_table, read_table, write_sto};
+use genu_client::formats::stream::TrialSample;
+use genu_client::formats::trial::Table;
+use genu_client::formats::trial::mot::{parse_table, read_table, write_sto};
+use genu_client::offline::analyze;
+use genu_client::offline::recording::Recording;
+use genu_client::offline::validation::metrics::pearson;
 use genu_daemon::config::Config;
 use genu_daemon::mechanics::{LegPoses, Pose, joint_angles};
 use genu_schemas::{Leg, Segment};
@@ -35,15 +36,6 @@ fn interp(xs: &[f64], ys: &[f64], x: f64) -> f64 {
 
 fn rms(a: &[f64], b: &[f64]) -> f64 {
     (a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum::<f64>() / a.len() as f64).sqrt()
-}
-
-fn correlation(a: &[f64], b: &[f64]) -> f64 {
-    let n = a.len() as f64;
-    let (ma, mb) = (a.iter().sum::<f64>() / n, b.iter().sum::<f64>() / n);
-    let cov: f64 = a.iter().zip(b).map(|(x, y)| (x - ma) * (y - mb)).sum();
-    let va: f64 = a.iter().map(|x| (x - ma).powi(2)).sum();
-    let vb: f64 = b.iter().map(|y| (y - mb).powi(2)).sum();
-    cov / (va * vb).sqrt()
 }
 
 /// Joint angles (deg) of the published kinematics frames, on the recording's time axis.
@@ -95,7 +87,10 @@ fn subject01_marker_knee_flexion_follows_opensim_ik() {
             .map(|v| -v)
             .collect();
         let knee = ours(&knee);
-        let (knee_rms, knee_r) = (rms(&knee, &ik_knee), correlation(&knee, &ik_knee));
+        let (knee_rms, knee_r) = (
+            rms(&knee, &ik_knee),
+            pearson(&knee, &ik_knee).unwrap_or(f64::NAN),
+        );
         let hip = ours(&hip);
         let ik_hip = column(&ik, &format!("hip_flexion_{sfx}"));
         let ankle = ours(&ankle);
@@ -104,9 +99,9 @@ fn subject01_marker_knee_flexion_follows_opensim_ik() {
             "subject01 {}: knee flexion RMS {knee_rms:.2}° r {knee_r:.3}; hip flexion RMS {:.2}° r {:.3}; ankle RMS {:.2}° r {:.3}",
             leg.name(),
             rms(&hip, &ik_hip),
-            correlation(&hip, &ik_hip),
+            pearson(&hip, &ik_hip).unwrap_or(f64::NAN),
             rms(&ankle, &ik_ankle),
-            correlation(&ankle, &ik_ankle)
+            pearson(&ankle, &ik_ankle).unwrap_or(f64::NAN)
         );
         assert!(
             knee_rms <= 5.0,
@@ -122,7 +117,7 @@ fn subject01_stance_knee_flexion_moment_follows_opensim_id() {
     let mut cfg = Config::default();
     let rec = Recording::load(&data("opensim-subject01/trial.toml")).unwrap();
     rec.manifest.apply_to(&mut cfg);
-    let result = analysis::analyze(&cfg, &rec).unwrap();
+    let result = analyze::analyze(&cfg, &rec).unwrap();
     let id = read_table(&data("opensim-subject01/subject01_walk1_id.sto")).unwrap();
     let id_t = column(&id, "time");
     let id_knee = column(&id, "knee_angle_r_moment");
@@ -148,7 +143,10 @@ fn subject01_stance_knee_flexion_moment_follows_opensim_id() {
         }
     }
     assert!(ours.len() > 30, "{} stance samples", ours.len());
-    let (rr, e) = (correlation(&ours, &theirs), rms(&ours, &theirs));
+    let (rr, e) = (
+        pearson(&ours, &theirs).unwrap_or(f64::NAN),
+        rms(&ours, &theirs),
+    );
     eprintln!(
         "subject01 right stance: KFM vs ID knee_angle_r_moment r {rr:.3}, RMS {e:.1} N·m (n {})",
         ours.len()
@@ -181,7 +179,7 @@ fn analyze_writes_an_sto_its_own_reader_reads_back() {
     let mut cfg = Config::default();
     let rec = Recording::load(&data("opensim-subject01/trial.toml")).unwrap();
     rec.manifest.apply_to(&mut cfg);
-    let result = analysis::analyze(&cfg, &rec).unwrap();
+    let result = analyze::analyze(&cfg, &rec).unwrap();
     let table = result.sto_table();
     let mut bytes = Vec::new();
     write_sto(&mut bytes, &table).unwrap();
@@ -198,7 +196,7 @@ fn subject01_right_stance_loads_are_physiological() {
     let mut cfg = Config::default();
     let rec = Recording::load(&data("opensim-subject01/trial.toml")).unwrap();
     rec.manifest.apply_to(&mut cfg);
-    let result = analysis::analyze(&cfg, &rec).unwrap();
+    let result = analyze::analyze(&cfg, &rec).unwrap();
     let bw = cfg.body_weight_n();
     let right: Vec<_> = result
         .steps
@@ -249,7 +247,7 @@ fn moving_the_contact_points_medially_lowers_the_first_peak_by_ftot_over_d() {
         rec.manifest.apply_to(&mut cfg);
         cfg.subject.knee.medial_offset_mm = medial_mm;
         cfg.subject.knee.lateral_offset_mm = lateral_mm;
-        let result = analysis::analyze(&cfg, &rec).unwrap();
+        let result = analyze::analyze(&cfg, &rec).unwrap();
         let step = *result
             .steps
             .iter()
@@ -376,7 +374,7 @@ fn the_warm_envelope_stays_inside_the_exact_one_and_meets_it_when_not_flagged() 
 fn the_default_pose_conditioning_keeps_the_peaks_of_zero_lag_processing() {
     // Against the same trial filtered forwards and backwards (no lag), the default's peaks
     // stay within 1 %; a 15 Hz pose filter lags the force path and lifts the first peaks.
-    use genu_client::conditioning::compare;
+    use genu_client::bench::conditioning::compare;
 
     let rec = Recording::load(&data("vicon-walking/trial.toml")).unwrap();
     let mut cfg = Config::default();
