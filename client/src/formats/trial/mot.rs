@@ -43,90 +43,9 @@ pub fn parse_table(text: &str, origin: &str) -> Result<Table, ReadError> {
     let end_line = text.split('\n').count();
     let err = |line: usize, field: &str, msg: String| ReadError::line(origin, line, field, msg);
 
-    let mut table = Table::default();
-    let mut n_rows: Option<(usize, usize)> = None; // (value, line)
-    let mut n_columns: Option<(usize, usize)> = None;
-    let mut saw_endheader = false;
-    let mut first = true;
-    for (n, raw) in lines.by_ref() {
-        let line = raw.trim();
-        if line.eq_ignore_ascii_case("endheader") {
-            saw_endheader = true;
-            break;
-        }
-        let is_first = std::mem::replace(&mut first, false);
-        if line.is_empty() {
-            continue;
-        }
-        let Some((key, value)) = line.split_once('=') else {
-            if is_first {
-                table.name = line.to_owned();
-            } else {
-                table.header.push((String::new(), line.to_owned()));
-            }
-            continue;
-        };
-        let (key, value) = (key.trim(), value.trim());
-        let count = |v: &str| {
-            v.parse::<usize>()
-                .map_err(|_| err(n, key, format!("`{v}` is not a non-negative whole number")))
-        };
-        match key {
-            "version" => {
-                value
-                    .parse::<i64>()
-                    .map_err(|_| err(n, key, format!("`{value}` is not a whole number")))?;
-            }
-            "nRows" => n_rows = Some((count(value)?, n)),
-            "nColumns" => n_columns = Some((count(value)?, n)),
-            "inDegrees" => {
-                table.in_degrees = match value.to_ascii_lowercase().as_str() {
-                    "yes" | "true" => true,
-                    "no" | "false" => false,
-                    _ => return Err(err(n, key, format!("`{value}` is neither yes nor no"))),
-                }
-            }
-            _ => table.header.push((key.to_owned(), value.to_owned())),
-        }
-    }
-    if !saw_endheader {
-        return Err(err(
-            end_line,
-            "endheader",
-            "no `endheader` line: not an OpenSim table".into(),
-        ));
-    }
-
-    let (label_line, labels) = loop {
-        let Some((n, raw)) = lines.next() else {
-            return Err(err(
-                end_line,
-                "column labels",
-                "the file ends before the column labels".into(),
-            ));
-        };
-        if raw.trim().is_empty() {
-            continue;
-        }
-        let labels: Vec<String> = if raw.contains('\t') {
-            let mut cells: Vec<&str> = raw.split('\t').map(str::trim).collect();
-            while cells.last().is_some_and(|c| c.is_empty()) {
-                cells.pop();
-            }
-            cells.into_iter().map(str::to_owned).collect()
-        } else {
-            raw.split_whitespace().map(str::to_owned).collect()
-        };
-        if let Some(i) = labels.iter().position(String::is_empty) {
-            return Err(err(
-                n,
-                "column labels",
-                format!("column {} has an empty label", i + 1),
-            ));
-        }
-        break (n, labels);
-    };
-    if let Some((nc, line)) = n_columns
+    let header = read_header(&mut lines, origin, end_line)?;
+    let (label_line, labels) = read_labels(&mut lines, origin, end_line)?;
+    if let Some((nc, line)) = header.n_columns
         && nc != labels.len()
     {
         return Err(err(
@@ -139,42 +58,14 @@ pub fn parse_table(text: &str, origin: &str) -> Result<Table, ReadError> {
         ));
     }
 
+    let mut table = header.table;
     for (n, raw) in lines {
         if raw.trim().is_empty() {
             continue;
         }
-        let mut row = Vec::with_capacity(labels.len());
-        for (i, cell) in raw.split_whitespace().enumerate() {
-            let Some(label) = labels.get(i) else {
-                return Err(err(
-                    n,
-                    "data row",
-                    format!(
-                        "more than the {} values the column labels announce",
-                        labels.len()
-                    ),
-                ));
-            };
-            row.push(
-                cell.parse::<f64>()
-                    .map_err(|_| err(n, label, format!("`{cell}` is not a number")))?,
-            );
-        }
-        if row.len() != labels.len() {
-            let missing = labels.get(row.len()).map_or("data row", String::as_str);
-            return Err(err(
-                n,
-                missing,
-                format!(
-                    "{} values, expected {} (one per column label)",
-                    row.len(),
-                    labels.len()
-                ),
-            ));
-        }
-        table.rows.push(row);
+        table.rows.push(parse_row(raw, n, &labels, origin)?);
     }
-    if let Some((nr, line)) = n_rows
+    if let Some((nr, line)) = header.n_rows
         && nr != table.rows.len()
     {
         return Err(err(
@@ -188,6 +79,159 @@ pub fn parse_table(text: &str, origin: &str) -> Result<Table, ReadError> {
     }
     table.labels = labels;
     Ok(table)
+}
+
+/// What an OpenSim header says: the [`Table`] fields it fills (name line, free entries,
+/// `inDegrees`) and the `nRows`/`nColumns` it announces, each with its line number, which the
+/// body that follows must match.
+struct Header {
+    table: Table,
+    /// `nRows`: (value, line).
+    n_rows: Option<(usize, usize)>,
+    /// `nColumns`: (value, line).
+    n_columns: Option<(usize, usize)>,
+}
+
+impl Header {
+    /// Takes in the header line `n`, `key=value` (both trimmed). The structural keys are checked
+    /// and kept in their fields; any other key is kept as a [`Table::header`] entry.
+    fn entry(&mut self, key: &str, value: &str, n: usize, origin: &str) -> Result<(), ReadError> {
+        let err = |msg: String| ReadError::line(origin, n, key, msg);
+        let count = |v: &str| {
+            v.parse::<usize>()
+                .map_err(|_| err(format!("`{v}` is not a non-negative whole number")))
+        };
+        match key {
+            "version" => {
+                value
+                    .parse::<i64>()
+                    .map_err(|_| err(format!("`{value}` is not a whole number")))?;
+            }
+            "nRows" => self.n_rows = Some((count(value)?, n)),
+            "nColumns" => self.n_columns = Some((count(value)?, n)),
+            "inDegrees" => {
+                self.table.in_degrees = match value.to_ascii_lowercase().as_str() {
+                    "yes" | "true" => true,
+                    "no" | "false" => false,
+                    _ => return Err(err(format!("`{value}` is neither yes nor no"))),
+                }
+            }
+            _ => self.table.header.push((key.to_owned(), value.to_owned())),
+        }
+        Ok(())
+    }
+}
+
+/// Reads the header up to and including its `endheader` line. A first line without `=` is the
+/// table's name; a later one is free text, kept as an entry with an empty key. A file with no
+/// `endheader` is not an OpenSim table (`end_line` is its last line, for the message).
+fn read_header<'a>(
+    lines: &mut impl Iterator<Item = (usize, &'a str)>,
+    origin: &str,
+    end_line: usize,
+) -> Result<Header, ReadError> {
+    let mut header = Header {
+        table: Table::default(),
+        n_rows: None,
+        n_columns: None,
+    };
+    let mut first = true;
+    for (n, raw) in lines {
+        let line = raw.trim();
+        if line.eq_ignore_ascii_case("endheader") {
+            return Ok(header);
+        }
+        let is_first = std::mem::replace(&mut first, false);
+        if line.is_empty() {
+            continue;
+        }
+        match line.split_once('=') {
+            Some((key, value)) => header.entry(key.trim(), value.trim(), n, origin)?,
+            None if is_first => header.table.name = line.to_owned(),
+            None => header.table.header.push((String::new(), line.to_owned())),
+        }
+    }
+    Err(ReadError::line(
+        origin,
+        end_line,
+        "endheader",
+        "no `endheader` line: not an OpenSim table",
+    ))
+}
+
+/// Reads the column labels, the first non-blank line after `endheader`, and returns its line
+/// number with them. Every label must be non-empty.
+fn read_labels<'a>(
+    lines: &mut impl Iterator<Item = (usize, &'a str)>,
+    origin: &str,
+    end_line: usize,
+) -> Result<(usize, Vec<String>), ReadError> {
+    let Some((n, raw)) = lines.find(|(_, raw)| !raw.trim().is_empty()) else {
+        return Err(ReadError::line(
+            origin,
+            end_line,
+            "column labels",
+            "the file ends before the column labels",
+        ));
+    };
+    let labels = split_labels(raw);
+    if let Some(i) = labels.iter().position(String::is_empty) {
+        return Err(ReadError::line(
+            origin,
+            n,
+            "column labels",
+            format!("column {} has an empty label", i + 1),
+        ));
+    }
+    Ok((n, labels))
+}
+
+/// Splits the label line on tabs (dropping the empty cells trailing tabs leave), or on any
+/// whitespace when it has no tab: OpenSim separates labels with tabs, and a label may hold a
+/// space.
+fn split_labels(raw: &str) -> Vec<String> {
+    if raw.contains('\t') {
+        let mut cells: Vec<&str> = raw.split('\t').map(str::trim).collect();
+        while cells.last().is_some_and(|c| c.is_empty()) {
+            cells.pop();
+        }
+        cells.into_iter().map(str::to_owned).collect()
+    } else {
+        raw.split_whitespace().map(str::to_owned).collect()
+    }
+}
+
+/// Parses the data row on line `n`: one number per column label, separated by any whitespace.
+fn parse_row(raw: &str, n: usize, labels: &[String], origin: &str) -> Result<Vec<f64>, ReadError> {
+    let err = |field: &str, msg: String| ReadError::line(origin, n, field, msg);
+    let mut row = Vec::with_capacity(labels.len());
+    for (i, cell) in raw.split_whitespace().enumerate() {
+        let Some(label) = labels.get(i) else {
+            return Err(err(
+                "data row",
+                format!(
+                    "more than the {} values the column labels announce",
+                    labels.len()
+                ),
+            ));
+        };
+        row.push(
+            cell.parse::<f64>()
+                .map_err(|_| err(label, format!("`{cell}` is not a number")))?,
+        );
+    }
+    if row.len() != labels.len() {
+        let missing = labels.get(row.len()).map_or("data row", String::as_str);
+        return Err(err(
+            missing,
+            format!(
+                "{} values, expected {} (one per column label)",
+                row.len(),
+                labels.len()
+            ),
+        ));
+    }
+    Ok(row)
 }
 
 /// Formats a value so that Rust's and OpenSim's parsers read back exactly the same `f64`:
@@ -383,6 +427,23 @@ pub fn grf_from_table(
     convention: LabConvention,
     origin: &str,
 ) -> Result<ForceData, ReadError> {
+    let time_s = time_column(table, origin)?;
+    let span = time_s[time_s.len() - 1] - time_s[0];
+    let rate_hz = (time_s.len() - 1) as f64 / span;
+    let plates = plate_columns(table, origin)?;
+    let mut out = Vec::with_capacity(plates.len());
+    for (key, _, cols) in &plates {
+        out.push(plate_series(table, key, cols, convention, origin)?);
+    }
+    Ok(ForceData {
+        rate_hz,
+        time_s,
+        plates: out,
+    })
+}
+
+/// The `time` column of a GRF table: at least 2 rows, finite and strictly increasing.
+fn time_column(table: &Table, origin: &str) -> Result<Vec<f64>, ReadError> {
     let time_col = table
         .labels
         .iter()
@@ -419,11 +480,18 @@ pub fn grf_from_table(
         }
         time_s.push(t);
     }
-    let span = time_s[time_s.len() - 1] - time_s[0];
-    let rate_hz = (time_s.len() - 1) as f64 / span;
+    Ok(time_s)
+}
 
-    // plate key → (first column seen, [column index; 9] as force xyz, point xyz, torque xyz).
-    let mut plates: Vec<(String, usize, [Option<usize>; 9])> = Vec::new();
+/// One plate's columns in a GRF table: its plate key (see [`classify`]), the first column seen
+/// for it, and the column index of each of force xyz, point xyz, torque xyz.
+type PlateColumns = (String, usize, [Option<usize>; 9]);
+
+/// Groups a GRF table's columns by plate, in plate order ([`plate_order`]). Two columns of the
+/// same plate, quantity and axis are an error; a key with neither all three force nor all three
+/// point columns is not a plate; a table with no plate at all is an error.
+fn plate_columns(table: &Table, origin: &str) -> Result<Vec<PlateColumns>, ReadError> {
+    let mut plates: Vec<PlateColumns> = Vec::new();
     for (col, label) in table.labels.iter().enumerate() {
         let Some((key, quantity, axis)) = classify(label) else {
             continue;
@@ -465,48 +533,51 @@ pub fn grf_from_table(
         ));
     }
     plates.sort_by_key(|(k, first, _)| plate_order(k, *first));
+    Ok(plates)
+}
 
-    let mut out = Vec::with_capacity(plates.len());
-    for (key, _, cols) in &plates {
-        let missing: Vec<String> = (0..9)
-            .filter(|&s| cols[s].is_none())
-            .map(|s| {
-                let q = [Quantity::Force, Quantity::Point, Quantity::Torque][s / 3];
-                expected_label(key, q, s % 3)
-            })
-            .collect();
-        if !missing.is_empty() {
-            return Err(ReadError::table(
-                origin,
-                "column labels",
-                missing.join(", "),
-                format!(
-                    "missing for the plate with columns `{}`",
-                    expected_label(key, Quantity::Force, 0)
-                ),
-            ));
-        }
-        let c: Vec<usize> = cols.iter().map(|c| c.unwrap_or(0)).collect();
-        let mut series = PlateSeries {
-            force_n: Vec::with_capacity(table.rows.len()),
-            cop_m: Vec::with_capacity(table.rows.len()),
-            free_moment_nm: Vec::with_capacity(table.rows.len()),
-        };
-        for row in &table.rows {
-            let v = |i: usize| row.get(c[i]).copied().unwrap_or(f64::NAN);
-            series.force_n.push(convention.to_lab([v(0), v(1), v(2)]));
-            series.cop_m.push(convention.to_lab([v(3), v(4), v(5)]));
-            series
-                .free_moment_nm
-                .push(convention.to_lab([v(6), v(7), v(8)])[2]);
-        }
-        out.push(series);
+/// The series of the plate `key` whose columns are `cols`, converted to genu's lab frame. All
+/// nine columns must be there.
+fn plate_series(
+    table: &Table,
+    key: &str,
+    cols: &[Option<usize>; 9],
+    convention: LabConvention,
+    origin: &str,
+) -> Result<PlateSeries, ReadError> {
+    let missing: Vec<String> = (0..9)
+        .filter(|&s| cols[s].is_none())
+        .map(|s| {
+            let q = [Quantity::Force, Quantity::Point, Quantity::Torque][s / 3];
+            expected_label(key, q, s % 3)
+        })
+        .collect();
+    if !missing.is_empty() {
+        return Err(ReadError::table(
+            origin,
+            "column labels",
+            missing.join(", "),
+            format!(
+                "missing for the plate with columns `{}`",
+                expected_label(key, Quantity::Force, 0)
+            ),
+        ));
     }
-    Ok(ForceData {
-        rate_hz,
-        time_s,
-        plates: out,
-    })
+    let c: Vec<usize> = cols.iter().map(|c| c.unwrap_or(0)).collect();
+    let mut series = PlateSeries {
+        force_n: Vec::with_capacity(table.rows.len()),
+        cop_m: Vec::with_capacity(table.rows.len()),
+        free_moment_nm: Vec::with_capacity(table.rows.len()),
+    };
+    for row in &table.rows {
+        let v = |i: usize| row.get(c[i]).copied().unwrap_or(f64::NAN);
+        series.force_n.push(convention.to_lab([v(0), v(1), v(2)]));
+        series.cop_m.push(convention.to_lab([v(3), v(4), v(5)]));
+        series
+            .free_moment_nm
+            .push(convention.to_lab([v(6), v(7), v(8)])[2]);
+    }
+    Ok(series)
 }
 
 #[cfg(test)]
