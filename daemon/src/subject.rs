@@ -63,7 +63,7 @@ struct SubjectTable {
     knee: Option<KneeConfig>,
     // The subject measurements a marker model needs (Plug-in Gait), which a trial manifest's
     // or `genu track`'s subject file carries beside these: genu's client reads and checks
-    // them (`genu_client::recording::SubjectMeasurements`); they mean nothing to genud.
+    // them (`genu_client::body::marker_sets::SubjectMeasurements`); they mean nothing to genud.
     #[serde(default, rename = "leg_length_mm")]
     _leg_length_mm: Option<toml::Value>,
     #[serde(default, rename = "knee_width_mm")]
