@@ -225,6 +225,11 @@ impl Param {
     fn field(&self) -> String {
         format!("{}:{}", self.group, self.name)
     }
+
+    /// An error about this parameter's values, located at the first of them.
+    fn err(&self, b: &Bytes<'_>, message: impl Into<String>) -> ReadError {
+        b.err(self.data_offset, &self.field(), message)
+    }
 }
 
 /// The parsed parameter section.
@@ -1231,109 +1236,97 @@ fn plate_setups(
     if n_plates == 0 {
         return Ok(Vec::new());
     }
-    let need = |name: &str| {
-        params
-            .get("FORCE_PLATFORM", name)
-            .ok_or_else(|| params.missing("FORCE_PLATFORM", name))
-    };
-    let short = |p: &Param, what: String| b.err(p.data_offset, &p.field(), what);
-    let type_p = need("TYPE")?;
-    let types = params.ints(type_p, false)?;
-    let corners_p = need("CORNERS")?;
-    let corners = params.floats(corners_p)?;
-    let origin_p = need("ORIGIN")?;
-    let origins = params.floats(origin_p)?;
-    let channel_p = need("CHANNEL")?;
-    let channels = params.ints(channel_p, false)?;
-    let channel_rows = channel_p.dims.first().copied().unwrap_or(0);
-    if types.len() < n_plates {
-        return Err(short(
+    let group = PlatformGroup::read(b, params, n_plates)?;
+    (0..n_plates)
+        .map(|i| group.plate_setup(i, b, params, l))
+        .collect()
+}
+
+/// The FORCE_PLATFORM parameters every plate needs (TYPE, CORNERS, ORIGIN, CHANNEL), kept with
+/// their values so that an error about a plate can point at its parameter.
+struct PlatformGroup<'p> {
+    type_p: &'p Param,
+    types: Vec<i64>,
+    corners_p: &'p Param,
+    corners: Vec<f64>,
+    origins: Vec<f64>,
+    channel_p: &'p Param,
+    channels: Vec<i64>,
+    /// CHANNEL's first dimension: the channel slots each plate has.
+    channel_rows: usize,
+}
+
+impl<'p> PlatformGroup<'p> {
+    /// Reads the group and checks that TYPE, CORNERS and ORIGIN hold an entry for each of the
+    /// `n_plates` plates (CHANNEL is checked plate by plate, as its rows depend on the type).
+    fn read(
+        b: &Bytes<'_>,
+        params: &'p Params<'_>,
+        n_plates: usize,
+    ) -> Result<PlatformGroup<'p>, ReadError> {
+        let need = |name: &str| {
+            params
+                .get("FORCE_PLATFORM", name)
+                .ok_or_else(|| params.missing("FORCE_PLATFORM", name))
+        };
+        let type_p = need("TYPE")?;
+        let types = params.ints(type_p, false)?;
+        let corners_p = need("CORNERS")?;
+        let corners = params.floats(corners_p)?;
+        let origin_p = need("ORIGIN")?;
+        let origins = params.floats(origin_p)?;
+        let channel_p = need("CHANNEL")?;
+        let channels = params.ints(channel_p, false)?;
+        let channel_rows = channel_p.dims.first().copied().unwrap_or(0);
+        if types.len() < n_plates {
+            let msg = format!("{} entries for {n_plates} plates", types.len());
+            return Err(type_p.err(b, msg));
+        }
+        if corners.len() < 12 * n_plates {
+            let msg = format!("{} values for {n_plates} plates × 12", corners.len());
+            return Err(corners_p.err(b, msg));
+        }
+        if origins.len() < 3 * n_plates {
+            let msg = format!("{} values for {n_plates} plates × 3", origins.len());
+            return Err(origin_p.err(b, msg));
+        }
+        Ok(PlatformGroup {
             type_p,
-            format!("{} entries for {n_plates} plates", types.len()),
-        ));
-    }
-    if corners.len() < 12 * n_plates {
-        return Err(short(
+            types,
             corners_p,
-            format!("{} values for {n_plates} plates × 12", corners.len()),
-        ));
-    }
-    if origins.len() < 3 * n_plates {
-        return Err(short(
-            origin_p,
-            format!("{} values for {n_plates} plates × 3", origins.len()),
-        ));
+            corners,
+            origins,
+            channel_p,
+            channels,
+            channel_rows,
+        })
     }
 
-    let mut out = Vec::with_capacity(n_plates);
-    for i in 0..n_plates {
+    /// The setup of plate `i` (0-based): its channels, surface frame, ORIGIN, calibration
+    /// matrix (type 4) and the length units of its channels.
+    fn plate_setup(
+        &self,
+        i: usize,
+        b: &Bytes<'_>,
+        params: &Params<'_>,
+        l: &Layout,
+    ) -> Result<PlateSetup, ReadError> {
         let number = i + 1;
-        let kind = types[i];
-        let n_ch = match kind {
-            1 | 2 | 4 => 6,
-            3 => 8,
-            _ => {
-                let msg = format!("plate {number} is type {kind}; genu reads types 1, 2, 3 and 4");
-                return Err(short(type_p, msg));
-            }
-        };
-        if channel_rows < n_ch || channels.len() < channel_rows * (i + 1) {
-            let msg = format!(
-                "plate {number} (type {kind}) needs {n_ch} channels; the parameter is {:?}",
-                channel_p.dims
-            );
-            return Err(short(channel_p, msg));
-        }
-        let mut chans = Vec::with_capacity(n_ch);
-        for k in 0..n_ch {
-            let c = channels[i * channel_rows + k];
-            match usize::try_from(c) {
-                Ok(c) if (1..=l.channels).contains(&c) => chans.push(c - 1),
-                _ => {
-                    let msg = format!(
-                        "plate {number} channel {} is {c}, not an analog channel 1..={}",
-                        k + 1,
-                        l.channels
-                    );
-                    return Err(short(channel_p, msg));
-                }
-            }
-        }
+        let kind = self.types[i];
+        let chans = self.plate_channels(i, b, l)?;
         let corner = |k: usize| -> Vec3 {
             let at = 12 * i + 3 * k;
-            [corners[at], corners[at + 1], corners[at + 2]].map(|v| v * l.units_m)
+            [self.corners[at], self.corners[at + 1], self.corners[at + 2]].map(|v| v * l.units_m)
         };
         let corners_m = [corner(0), corner(1), corner(2), corner(3)];
         let frame = PlateFrame::from_corners(&corners_m).ok_or_else(|| {
-            short(
-                corners_p,
-                format!("plate {number}: corners {corners_m:?} m do not span a plane"),
-            )
+            let msg = format!("plate {number}: corners {corners_m:?} m do not span a plane");
+            self.corners_p.err(b, msg)
         })?;
-        let origin_m =
-            [origins[3 * i], origins[3 * i + 1], origins[3 * i + 2]].map(|v| v * l.units_m);
-
+        let o = &self.origins;
+        let origin_m = [o[3 * i], o[3 * i + 1], o[3 * i + 2]].map(|v| v * l.units_m);
         let cal = if kind == 4 {
-            let p = params
-                .get("FORCE_PLATFORM", "CAL_MATRIX")
-                .ok_or_else(|| params.missing("FORCE_PLATFORM", "CAL_MATRIX"))?;
-            let vals = params.floats(p)?;
-            if p.dims.len() < 2 || p.dims[0] * p.dims[1] != 36 || vals.len() < 36 * (i + 1) {
-                let msg = format!(
-                    "plate {number} (type 4) needs a 6×6 matrix; the parameter is {:?}",
-                    p.dims
-                );
-                return Err(short(p, msg));
-            }
-            // Column order (C3D spec, "FORCE_PLATFORM:CAL_MATRIX": CAL_MATRIX(6,1,1) is the last
-            // element of the first column): element (row, col) of plate i is 36·i + 6·col + row.
-            let mut m = [[0.0; 6]; 6];
-            for (row, mrow) in m.iter_mut().enumerate() {
-                for (col, x) in mrow.iter_mut().enumerate() {
-                    *x = vals[36 * i + 6 * col + row];
-                }
-            }
-            Some(m)
+            Some(cal_matrix(b, params, i)?)
         } else {
             None
         };
@@ -1355,7 +1348,7 @@ fn plate_setups(
         } else {
             1.0
         };
-        out.push(PlateSetup {
+        Ok(PlateSetup {
             number,
             kind,
             channels: chans,
@@ -1365,9 +1358,72 @@ fn plate_setups(
             cal,
             moment_m,
             cop_m,
-        });
+        })
     }
-    Ok(out)
+
+    /// The 0-based analog channel of each of plate `i`'s channels: 6 for types 1, 2 and 4, 8
+    /// for type 3 (any other type is refused), each one of the file's analog channels.
+    fn plate_channels(&self, i: usize, b: &Bytes<'_>, l: &Layout) -> Result<Vec<usize>, ReadError> {
+        let number = i + 1;
+        let kind = self.types[i];
+        let n_ch = match kind {
+            1 | 2 | 4 => 6,
+            3 => 8,
+            _ => {
+                let msg = format!("plate {number} is type {kind}; genu reads types 1, 2, 3 and 4");
+                return Err(self.type_p.err(b, msg));
+            }
+        };
+        let rows = self.channel_rows;
+        if rows < n_ch || self.channels.len() < rows * (i + 1) {
+            let msg = format!(
+                "plate {number} (type {kind}) needs {n_ch} channels; the parameter is {:?}",
+                self.channel_p.dims
+            );
+            return Err(self.channel_p.err(b, msg));
+        }
+        let mut chans = Vec::with_capacity(n_ch);
+        for k in 0..n_ch {
+            let c = self.channels[i * rows + k];
+            match usize::try_from(c) {
+                Ok(c) if (1..=l.channels).contains(&c) => chans.push(c - 1),
+                _ => {
+                    let msg = format!(
+                        "plate {number} channel {} is {c}, not an analog channel 1..={}",
+                        k + 1,
+                        l.channels
+                    );
+                    return Err(self.channel_p.err(b, msg));
+                }
+            }
+        }
+        Ok(chans)
+    }
+}
+
+/// Plate `i`'s 6×6 calibration matrix (type 4), `cal[row][col]`, from FORCE_PLATFORM:CAL_MATRIX.
+fn cal_matrix(b: &Bytes<'_>, params: &Params<'_>, i: usize) -> Result<[[f64; 6]; 6], ReadError> {
+    let p = params
+        .get("FORCE_PLATFORM", "CAL_MATRIX")
+        .ok_or_else(|| params.missing("FORCE_PLATFORM", "CAL_MATRIX"))?;
+    let vals = params.floats(p)?;
+    if p.dims.len() < 2 || p.dims[0] * p.dims[1] != 36 || vals.len() < 36 * (i + 1) {
+        let msg = format!(
+            "plate {} (type 4) needs a 6×6 matrix; the parameter is {:?}",
+            i + 1,
+            p.dims
+        );
+        return Err(p.err(b, msg));
+    }
+    // Column order (C3D spec, "FORCE_PLATFORM:CAL_MATRIX": CAL_MATRIX(6,1,1) is the last
+    // element of the first column): element (row, col) of plate i is 36·i + 6·col + row.
+    let mut m = [[0.0; 6]; 6];
+    for (row, mrow) in m.iter_mut().enumerate() {
+        for (col, x) in mrow.iter_mut().enumerate() {
+            *x = vals[36 * i + 6 * col + row];
+        }
+    }
+    Ok(m)
 }
 
 /// The FORCE_PLATFORM:ZERO baseline window as analog sample indices, if it names a valid frame
