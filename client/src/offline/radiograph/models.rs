@@ -529,6 +529,62 @@ fn tibial_model(
     [lateral, medial]: [Contact; 2],
     [lateral_ligament, medial_ligament]: [Ligament; 2],
 ) -> Result<ModelResult, RadiographError> {
+    let contacts = [&lateral, &medial];
+    let ligaments = [&lateral_ligament, &medial_ligament];
+    let solved = tibial_equilibrium(r, f, model, &known, contacts, ligaments)?;
+    let free_body = tibial_free_body(known, f, contacts, ligaments, &solved);
+    let TibialForces {
+        f_lat,
+        f_med,
+        t_lat,
+        t_med,
+        ..
+    } = solved;
+    let (on_tibia, crossing) = contact_resultant(f, contacts, f_lat, f_med);
+    let bw = f.bw_n;
+    let compartment = |c: &Contact, force_n: f64, ligament_n: f64| CompartmentLoad {
+        force_n,
+        force_bw_pct: 100.0 * force_n / bw,
+        lift_off: force_n <= 0.0,
+        ligament_n,
+        at: c.at,
+        direction: c.into_tibia,
+    };
+    Ok(result(
+        r,
+        model,
+        stance,
+        Some(compartment(&lateral, f_lat, t_lat)),
+        Some(compartment(&medial, f_med, t_med)),
+        on_tibia,
+        crossing,
+        free_body,
+        FreeBody::BelowKnee,
+    ))
+}
+
+/// The magnitudes, N, that hold the leg below the knee in equilibrium: the lateral and medial
+/// contact forces F1 and F2, the lateral and medial collateral tensions P and Q (non-zero only
+/// on a side whose compartment lifted off), and the joint shear S along the plateau.
+struct TibialForces {
+    f_lat: f64,
+    f_med: f64,
+    t_lat: f64,
+    t_med: f64,
+    s: f64,
+}
+
+/// Solves the tibia's equilibrium under the `known` loads for both contact forces and the
+/// shear; when one compartment would pull rather than push, solves again with that side's
+/// collateral in its place. Fails on degenerate lines or when no solution is compressive.
+fn tibial_equilibrium(
+    r: &Radiograph,
+    f: &Frame,
+    model: Model,
+    known: &[NamedForce],
+    [lateral, medial]: [&Contact; 2],
+    [lateral_ligament, medial_ligament]: [&Ligament; 2],
+) -> Result<TibialForces, RadiographError> {
     let forces: Vec<Force> = known.iter().map(|k| k.force).collect();
     let (load, load_moment) = net(&forces, f.centre);
     let column = |at: P2, d: P2| [d.u, d.z, (at - f.centre).cross(d)];
@@ -572,6 +628,24 @@ fn tibial_model(
             "the loads pull the joint apart (no compressive solution): check the stance loads and the landmarks' sides".into(),
         ));
     }
+    Ok(TibialForces {
+        f_lat,
+        f_med,
+        t_lat,
+        t_med,
+        s,
+    })
+}
+
+/// The tibia's free body: the `known` loads, then F1, F2, the collaterals that carry a
+/// tension and the shear S.
+fn tibial_free_body(
+    known: Vec<NamedForce>,
+    f: &Frame,
+    [lateral, medial]: [&Contact; 2],
+    [lateral_ligament, medial_ligament]: [&Ligament; 2],
+    x: &TibialForces,
+) -> Vec<NamedForce> {
     let mut free_body = known;
     let mut push = |label, what, at: P2, vector_n: P2| {
         free_body.push(NamedForce {
@@ -584,36 +658,47 @@ fn tibial_model(
         "F1",
         "lateral contact force",
         lateral.at,
-        lateral.into_tibia * f_lat,
+        lateral.into_tibia * x.f_lat,
     );
     push(
         "F2",
         "medial contact force",
         medial.at,
-        medial.into_tibia * f_med,
+        medial.into_tibia * x.f_med,
     );
-    if t_lat > 0.0 {
+    if x.t_lat > 0.0 {
         push(
             "P",
             "lateral collateral ligament",
             lateral_ligament.at,
-            lateral_ligament.pull * t_lat,
+            lateral_ligament.pull * x.t_lat,
         );
     }
-    if t_med > 0.0 {
+    if x.t_med > 0.0 {
         push(
             "Q",
             "medial collateral ligament",
             medial_ligament.at,
-            medial_ligament.pull * t_med,
+            medial_ligament.pull * x.t_med,
         );
     }
     push(
         "S",
         "joint shear along the plateau",
         f.centre,
-        f.plateau * s,
+        f.plateau * x.s,
     );
+    free_body
+}
+
+/// The two contact forces' resultant on the tibia and the point where its line crosses the
+/// plateau (the centre when the resultant runs along the plateau).
+fn contact_resultant(
+    f: &Frame,
+    [lateral, medial]: [&Contact; 2],
+    f_lat: f64,
+    f_med: f64,
+) -> (P2, P2) {
     let on_tibia = lateral.into_tibia * f_lat + medial.into_tibia * f_med;
     let contact_moment = Force {
         at: lateral.at,
@@ -633,26 +718,7 @@ fn tibial_model(
     } else {
         f.centre
     };
-    let bw = f.bw_n;
-    let compartment = |c: &Contact, force_n: f64, ligament_n: f64| CompartmentLoad {
-        force_n,
-        force_bw_pct: 100.0 * force_n / bw,
-        lift_off: force_n <= 0.0,
-        ligament_n,
-        at: c.at,
-        direction: c.into_tibia,
-    };
-    Ok(result(
-        r,
-        model,
-        stance,
-        Some(compartment(&lateral, f_lat, t_lat)),
-        Some(compartment(&medial, f_med, t_med)),
-        on_tibia,
-        crossing,
-        free_body,
-        FreeBody::BelowKnee,
-    ))
+    (on_tibia, crossing)
 }
 
 #[allow(clippy::too_many_arguments)] // one constructor for all three models' answers
