@@ -317,6 +317,64 @@ fn static_mean(frames: &[Vec<[f64; 3]>], marker_count: usize) -> Vec<Option<Vect
         .collect()
 }
 
+/// A static trial reduced to what calibration reads: each marker's mean position (m, lab
+/// frame; `None` for a marker never visible) and the markers' names, for errors.
+struct StaticTrial<'a> {
+    mean: Vec<Option<Vector3<f64>>>,
+    names: &'a [String],
+}
+
+impl<'a> StaticTrial<'a> {
+    /// Averages a static trial's frames (NaN = missing); `names` are their marker names. A
+    /// trial with no frames is [`CalibrationError::Empty`].
+    fn new(
+        frames: &[Vec<[f64; 3]>],
+        names: &'a [String],
+    ) -> Result<StaticTrial<'a>, CalibrationError> {
+        if frames.is_empty() {
+            return Err(CalibrationError::Empty);
+        }
+        Ok(StaticTrial {
+            mean: static_mean(frames, names.len()),
+            names,
+        })
+    }
+
+    /// The landmark the markers `idx` give (their mean), each of which must be visible; `key`
+    /// is the marker set's key that lists them, for the error.
+    fn point(&self, idx: &[usize], key: &str) -> Result<Vector3<f64>, CalibrationError> {
+        let missing = |marker: String| CalibrationError::MissingMarker {
+            marker,
+            key: key.to_string(),
+        };
+        if idx.is_empty() {
+            return Err(missing("(none listed)".into()));
+        }
+        let mut sum = Vector3::zeros();
+        for &i in idx {
+            sum += self.mean.get(i).copied().flatten().ok_or_else(|| {
+                missing(
+                    self.names
+                        .get(i)
+                        .cloned()
+                        .unwrap_or_else(|| format!("#{i}")),
+                )
+            })?;
+        }
+        Ok(sum / idx.len() as f64)
+    }
+
+    /// The names of the markers in `groups`, for error messages.
+    fn names_of(&self, groups: &[&[usize]]) -> String {
+        groups
+            .iter()
+            .flat_map(|g| g.iter())
+            .filter_map(|&i| self.names.get(i).map(String::as_str))
+            .collect::<Vec<_>>()
+            .join(", ")
+    }
+}
+
 /// A right-handed orthonormal frame from a primary axis and a secondary direction:
 /// `primary` is kept exactly; the third axis is primary × secondary.
 fn frame_from(primary: Vector3<f64>, secondary: Vector3<f64>) -> Option<[Vector3<f64>; 3]> {
@@ -450,114 +508,24 @@ impl Calibration {
         static_frames: &[Vec<[f64; 3]>],
         marker_names: &[String],
     ) -> Result<Calibration, CalibrationError> {
-        if static_frames.is_empty() {
-            return Err(CalibrationError::Empty);
-        }
-        let mean = static_mean(static_frames, marker_names.len());
-        let point = |idx: &[usize], key: &str| -> Result<Vector3<f64>, CalibrationError> {
-            let missing = |marker: String| CalibrationError::MissingMarker {
-                marker,
-                key: key.to_string(),
-            };
-            let mut sum = Vector3::zeros();
-            for &i in idx {
-                let p = mean.get(i).copied().flatten().ok_or_else(|| {
-                    missing(
-                        marker_names
-                            .get(i)
-                            .cloned()
-                            .unwrap_or_else(|| format!("#{i}")),
-                    )
-                })?;
-                sum += p;
-            }
-            if idx.is_empty() {
-                return Err(missing("(none listed)".into()));
-            }
-            Ok(sum / idx.len() as f64)
-        };
+        let trial = StaticTrial::new(static_frames, marker_names)?;
         // The pelvis is its own cluster (its markers are anatomical), so calibration only checks
         // that it can be built; the hip centres are recomputed from it in every frame.
         pelvis(
-            point(&set.right_asis, "pelvis.right_asis")?,
-            point(&set.left_asis, "pelvis.left_asis")?,
-            point(&set.sacrum, "pelvis.sacrum")?,
+            trial.point(&set.right_asis, "pelvis.right_asis")?,
+            trial.point(&set.left_asis, "pelvis.left_asis")?,
+            trial.point(&set.sacrum, "pelvis.sacrum")?,
             set.hip_centres_m.as_ref(),
         )
         .ok_or_else(|| CalibrationError::DegenerateCluster("pelvis".into()))?;
 
         let mut legs = Vec::with_capacity(2);
         for leg in Leg::BOTH {
-            let m = &set.legs[leg.index()];
-            let side = leg.name();
-            let local =
-                |r: &Matrix3<f64>, o: &Vector3<f64>, p: Vector3<f64>| r.transpose() * (p - o);
-            let knee_lat = point(&m.knee_lateral, &format!("{side}.knee_lateral"))?;
-            let knee_med = point(&m.knee_medial, &format!("{side}.knee_medial"))?;
-            let ankle_lat = point(&m.ankle_lateral, &format!("{side}.ankle_lateral"))?;
-            let ankle_med = point(&m.ankle_medial, &format!("{side}.ankle_medial"))?;
-            let knee_centre = 0.5 * (knee_lat + knee_med);
-            let ankle_centre = 0.5 * (ankle_lat + ankle_med);
-            let heel = point(&m.heel, &format!("{side}.heel"))?;
-            let toe = point(&m.toe, &format!("{side}.toe"))?;
-            let (thigh, tr, to) =
-                ClusterModel::calibrate(&m.thigh_cluster, &mean, &format!("{side} thigh"))?;
-            let (shank, sr, so) =
-                ClusterModel::calibrate(&m.shank_cluster, &mean, &format!("{side} shank"))?;
-            let (foot, fr, fo) =
-                ClusterModel::calibrate(&m.foot_cluster, &mean, &format!("{side} foot"))?;
-            // Static shank and heel–toe foot frames, for the ankle's static offset.
-            let s = leg.side_sign();
-            let names = |groups: &[&[usize]]| {
-                let mut out: Vec<&str> = Vec::new();
-                for &i in groups.iter().flat_map(|g| g.iter()) {
-                    if let Some(n) = marker_names.get(i) {
-                        out.push(n);
-                    }
-                }
-                out.join(", ")
-            };
-            let degenerate =
-                |segment: &str, groups: &[&[usize]]| CalibrationError::DegenerateAxes {
-                    segment: format!("{side} {segment}"),
-                    markers: names(groups),
-                };
-            let shank_rot = segment_rotation(knee_centre - ankle_centre, s * (knee_lat - knee_med))
-                .ok_or_else(|| {
-                    degenerate(
-                        "shank",
-                        &[
-                            &m.knee_lateral,
-                            &m.knee_medial,
-                            &m.ankle_lateral,
-                            &m.ankle_medial,
-                        ],
-                    )
-                })?;
-            let foot_rot =
-                foot_rotation(toe - heel, s * (ankle_lat - ankle_med)).ok_or_else(|| {
-                    degenerate(
-                        "foot",
-                        &[&m.heel, &m.toe, &m.ankle_lateral, &m.ankle_medial],
-                    )
-                })?;
-            legs.push(LegCalibration {
-                thigh,
-                thigh_knee_lat: local(&tr, &to, knee_lat),
-                thigh_knee_med: local(&tr, &to, knee_med),
-                shank,
-                shank_knee_lat: local(&sr, &so, knee_lat),
-                shank_knee_med: local(&sr, &so, knee_med),
-                shank_ankle_lat: local(&sr, &so, ankle_lat),
-                shank_ankle_med: local(&sr, &so, ankle_med),
-                foot,
-                foot_ankle_centre: local(&fr, &fo, ankle_centre),
-                foot_heel: local(&fr, &fo, heel),
-                foot_toe: local(&fr, &fo, toe),
-                foot_ankle_lat: local(&fr, &fo, ankle_lat),
-                foot_ankle_med: local(&fr, &fo, ankle_med),
-                foot_offset: foot_rot.transpose() * shank_rot,
-            });
+            legs.push(LegCalibration::from_static(
+                &trial,
+                leg,
+                &set.legs[leg.index()],
+            )?);
         }
         let right = legs.remove(0);
         let left = legs.remove(0);
@@ -691,6 +659,115 @@ impl Calibration {
     /// Segments this calibration can produce, as a valid mask.
     pub fn all_segments_mask() -> u32 {
         (1 << SEGMENT_COUNT) - 1
+    }
+}
+
+/// A CAST leg's anatomical landmarks in the static trial, m, lab frame.
+struct StaticLandmarks {
+    knee_lat: Vector3<f64>,
+    knee_med: Vector3<f64>,
+    ankle_lat: Vector3<f64>,
+    ankle_med: Vector3<f64>,
+    heel: Vector3<f64>,
+    toe: Vector3<f64>,
+}
+
+impl StaticLandmarks {
+    /// Reads the `side` leg's epicondyles, malleoli, heel and toe; each must be visible.
+    fn read(
+        trial: &StaticTrial<'_>,
+        side: &str,
+        m: &LegMarkers,
+    ) -> Result<StaticLandmarks, CalibrationError> {
+        Ok(StaticLandmarks {
+            knee_lat: trial.point(&m.knee_lateral, &format!("{side}.knee_lateral"))?,
+            knee_med: trial.point(&m.knee_medial, &format!("{side}.knee_medial"))?,
+            ankle_lat: trial.point(&m.ankle_lateral, &format!("{side}.ankle_lateral"))?,
+            ankle_med: trial.point(&m.ankle_medial, &format!("{side}.ankle_medial"))?,
+            heel: trial.point(&m.heel, &format!("{side}.heel"))?,
+            toe: trial.point(&m.toe, &format!("{side}.toe"))?,
+        })
+    }
+
+    /// The ankle's static offset ([`LegCalibration::foot_offset`]): from the static heel–toe
+    /// foot frame to the static shank frame.
+    fn foot_offset(
+        &self,
+        trial: &StaticTrial<'_>,
+        leg: Leg,
+        m: &LegMarkers,
+    ) -> Result<Matrix3<f64>, CalibrationError> {
+        let side = leg.name();
+        let s = leg.side_sign();
+        let knee_centre = 0.5 * (self.knee_lat + self.knee_med);
+        let ankle_centre = 0.5 * (self.ankle_lat + self.ankle_med);
+        let degenerate = |segment: &str, groups: &[&[usize]]| CalibrationError::DegenerateAxes {
+            segment: format!("{side} {segment}"),
+            markers: trial.names_of(groups),
+        };
+        let shank_rot = segment_rotation(
+            knee_centre - ankle_centre,
+            s * (self.knee_lat - self.knee_med),
+        )
+        .ok_or_else(|| {
+            degenerate(
+                "shank",
+                &[
+                    &m.knee_lateral,
+                    &m.knee_medial,
+                    &m.ankle_lateral,
+                    &m.ankle_medial,
+                ],
+            )
+        })?;
+        let foot_rot = foot_rotation(self.toe - self.heel, s * (self.ankle_lat - self.ankle_med))
+            .ok_or_else(|| {
+            degenerate(
+                "foot",
+                &[&m.heel, &m.toe, &m.ankle_lateral, &m.ankle_medial],
+            )
+        })?;
+        Ok(foot_rot.transpose() * shank_rot)
+    }
+}
+
+impl LegCalibration {
+    /// Calibrates one CAST leg from the static trial: its three clusters' shapes and the
+    /// landmarks in the frame of each cluster that tracks them.
+    fn from_static(
+        trial: &StaticTrial<'_>,
+        leg: Leg,
+        m: &LegMarkers,
+    ) -> Result<LegCalibration, CalibrationError> {
+        let side = leg.name();
+        let local = |r: &Matrix3<f64>, o: &Vector3<f64>, p: Vector3<f64>| r.transpose() * (p - o);
+        let p = StaticLandmarks::read(trial, side, m)?;
+        let ankle_centre = 0.5 * (p.ankle_lat + p.ankle_med);
+        let (thigh, tr, to) =
+            ClusterModel::calibrate(&m.thigh_cluster, &trial.mean, &format!("{side} thigh"))?;
+        let (shank, sr, so) =
+            ClusterModel::calibrate(&m.shank_cluster, &trial.mean, &format!("{side} shank"))?;
+        let (foot, fr, fo) =
+            ClusterModel::calibrate(&m.foot_cluster, &trial.mean, &format!("{side} foot"))?;
+        // Static shank and heel–toe foot frames, for the ankle's static offset.
+        let foot_offset = p.foot_offset(trial, leg, m)?;
+        Ok(LegCalibration {
+            thigh,
+            thigh_knee_lat: local(&tr, &to, p.knee_lat),
+            thigh_knee_med: local(&tr, &to, p.knee_med),
+            shank,
+            shank_knee_lat: local(&sr, &so, p.knee_lat),
+            shank_knee_med: local(&sr, &so, p.knee_med),
+            shank_ankle_lat: local(&sr, &so, p.ankle_lat),
+            shank_ankle_med: local(&sr, &so, p.ankle_med),
+            foot,
+            foot_ankle_centre: local(&fr, &fo, ankle_centre),
+            foot_heel: local(&fr, &fo, p.heel),
+            foot_toe: local(&fr, &fo, p.toe),
+            foot_ankle_lat: local(&fr, &fo, p.ankle_lat),
+            foot_ankle_med: local(&fr, &fo, p.ankle_med),
+            foot_offset,
+        })
     }
 }
 

@@ -32,7 +32,7 @@ use nalgebra::{Matrix3, Vector3};
 use genu_daemon::mechanics::Pose;
 use genu_schemas::{KinematicsFrame, Leg, Segment};
 
-use super::{CalibrationError, foot_rotation, mean_of, pelvis, segment_rotation, static_mean};
+use super::{CalibrationError, StaticTrial, foot_rotation, mean_of, pelvis, segment_rotation};
 
 /// Plug-in Gait markers of one leg, as indices into the trial's marker list; each is a list
 /// whose mean is used (normally one marker).
@@ -238,16 +238,6 @@ impl LegGeometry {
     }
 }
 
-/// Marker names of the listed groups, for error messages.
-fn names_of(names: &[String], groups: &[&[usize]]) -> String {
-    groups
-        .iter()
-        .flat_map(|g| g.iter())
-        .filter_map(|&i| names.get(i).map(String::as_str))
-        .collect::<Vec<_>>()
-        .join(", ")
-}
-
 impl PigCalibration {
     /// Calibrates from a static trial's frames (m, lab frame; NaN = missing). `names` are the
     /// frames' marker names, for errors.
@@ -257,34 +247,15 @@ impl PigCalibration {
         static_frames: &[Vec<[f64; 3]>],
         names: &[String],
     ) -> Result<PigCalibration, CalibrationError> {
-        if static_frames.is_empty() {
-            return Err(CalibrationError::Empty);
-        }
-        let mean = static_mean(static_frames, names.len());
-        let point = |idx: &[usize], key: &str| -> Result<Vector3<f64>, CalibrationError> {
-            let missing = |marker: String| CalibrationError::MissingMarker {
-                marker,
-                key: key.to_string(),
-            };
-            if idx.is_empty() {
-                return Err(missing("(none listed)".into()));
-            }
-            let mut sum = Vector3::zeros();
-            for &i in idx {
-                sum += mean.get(i).copied().flatten().ok_or_else(|| {
-                    missing(names.get(i).cloned().unwrap_or_else(|| format!("#{i}")))
-                })?;
-            }
-            Ok(sum / idx.len() as f64)
-        };
-        let r_asis = point(&set.right_asis, "pelvis.right_asis")?;
-        let l_asis = point(&set.left_asis, "pelvis.left_asis")?;
-        let sacrum = point(&set.sacrum, "pelvis.sacrum")?;
+        let trial = StaticTrial::new(static_frames, names)?;
+        let r_asis = trial.point(&set.right_asis, "pelvis.right_asis")?;
+        let l_asis = trial.point(&set.left_asis, "pelvis.left_asis")?;
+        let sacrum = trial.point(&set.sacrum, "pelvis.sacrum")?;
         // Plug-in Gait fixes the inter-ASIS distance from the static trial (between the marker
         // centres), so the hip centres are constant in the pelvis frame while walking.
         let inter_asis_mm = (r_asis - l_asis).norm() * 1e3;
         let hip_centres_m = davis_hip_centres_m(inter_asis_mm, measurements);
-        let pelvis_markers = || names_of(names, &[&set.right_asis, &set.left_asis, &set.sacrum]);
+        let pelvis_markers = || trial.names_of(&[&set.right_asis, &set.left_asis, &set.sacrum]);
         let (_, hips) = pelvis(r_asis, l_asis, sacrum, Some(&hip_centres_m)).ok_or_else(|| {
             CalibrationError::DegenerateAxes {
                 segment: "pelvis".into(),
@@ -294,87 +265,14 @@ impl PigCalibration {
 
         let mut legs = Vec::with_capacity(2);
         for leg in Leg::BOTH {
-            let m = &set.legs[leg.index()];
-            let side = leg.name();
-            let s = leg.side_sign();
             let i = leg.index();
-            let key = |k: &str| format!("{side}.{k}");
-            // Every marker must be seen in the static trial, the heel and toe too: they set the
-            // foot's offset.
-            let thigh = point(&m.thigh, &key("thigh"))?;
-            let knee_lat = point(&m.knee, &key("knee"))?;
-            let tibia = point(&m.tibia, &key("tibia"))?;
-            let ankle_lat = point(&m.ankle, &key("ankle"))?;
-            let heel = point(&m.heel, &key("heel"))?;
-            let toe = point(&m.toe, &key("toe"))?;
-            let knee_offset_m =
-                0.5 * (measurements.knee_width_mm[i] + measurements.marker_diameter_mm) * 1e-3;
-            let ankle_offset_m =
-                0.5 * (measurements.ankle_width_mm[i] + measurements.marker_diameter_mm) * 1e-3;
-            let centre = |joint: &str,
-                          from: &str,
-                          groups: &[&[usize]],
-                          width: &str,
-                          result: Result<Vector3<f64>, ChordFailure>| {
-                result.map_err(|f| CalibrationError::JointCentre {
-                    joint: format!("{side} {joint}"),
-                    markers: format!("{from}, {}", names_of(names, groups)),
-                    reason: match f {
-                        ChordFailure::TooClose { distance_m } => format!(
-                            "the lateral marker is {:.0} mm from the {from}, no more than the \
-                             offset the subject's `{width}` and `marker_diameter_mm` give",
-                            distance_m * 1e3
-                        ),
-                        ChordFailure::Collinear => {
-                            "the wand lies on the line from the joint centre above to the \
-                             lateral marker"
-                                .to_string()
-                        }
-                    },
-                })
-            };
-            let knee = centre(
-                "knee",
-                "hip centre",
-                &[&m.thigh, &m.knee],
-                "knee_width_mm",
-                chord(hips[i], thigh, knee_lat, knee_offset_m),
-            )?;
-            let ankle = centre(
-                "ankle",
-                "knee centre",
-                &[&m.tibia, &m.ankle],
-                "ankle_width_mm",
-                chord(knee, tibia, ankle_lat, ankle_offset_m),
-            )?;
-            let geometry = LegGeometry {
-                hip: Some(hips[i]),
-                knee: Some(knee),
-                knee_lateral: Some(knee_lat),
-                ankle: Some(ankle),
-                ankle_lateral: Some(ankle_lat),
-            };
-            let degenerate =
-                |segment: &str, groups: &[&[usize]]| CalibrationError::DegenerateAxes {
-                    segment: format!("{side} {segment}"),
-                    markers: names_of(names, groups),
-                };
-            let ankle_plane = geometry
-                .shank_ankle_plane(s)
-                .ok_or_else(|| degenerate("shank", &[&m.thigh, &m.knee, &m.tibia, &m.ankle]))?;
-            // The shank's anatomical frame in the static trial: its long axis, and the knee's
-            // epicondylar axis (KJC → KNE) made ⟂ to it.
-            let shank = segment_rotation(knee - ankle, s * (knee_lat - knee))
-                .ok_or_else(|| degenerate("shank", &[&m.thigh, &m.knee, &m.tibia, &m.ankle]))?;
-            let foot = geometry
-                .foot_heel_toe(s, heel, toe)
-                .ok_or_else(|| degenerate("foot", &[&m.heel, &m.toe, &m.ankle]))?;
-            legs.push(PigLeg {
-                knee_offset_m,
-                ankle_offset_m,
-                shank_offset: ankle_plane.transpose() * shank,
-                foot_offset: foot.transpose() * shank,
-            });
+            legs.push(PigLeg::from_static(
+                &trial,
+                leg,
+                &set.legs[i],
+                measurements,
+                hips[i],
+            )?);
         }
         let right = legs.remove(0);
         let left = legs.remove(0);
@@ -443,6 +341,120 @@ impl PigCalibration {
             );
         }
         out
+    }
+}
+
+impl PigLeg {
+    /// Calibrates one leg from the static trial, given its hip centre (m, lab frame): the
+    /// knee and ankle offsets from the measurements, then the shank's torsion and the foot's
+    /// offset from the static frames.
+    fn from_static(
+        trial: &StaticTrial<'_>,
+        leg: Leg,
+        m: &PigLegMarkers,
+        measurements: &PigMeasurements,
+        hip: Vector3<f64>,
+    ) -> Result<PigLeg, CalibrationError> {
+        let side = leg.name();
+        let s = leg.side_sign();
+        let i = leg.index();
+        let key = |k: &str| format!("{side}.{k}");
+        // Every marker must be seen in the static trial, the heel and toe too: they set the
+        // foot's offset.
+        let thigh = trial.point(&m.thigh, &key("thigh"))?;
+        let knee_lat = trial.point(&m.knee, &key("knee"))?;
+        let tibia = trial.point(&m.tibia, &key("tibia"))?;
+        let ankle_lat = trial.point(&m.ankle, &key("ankle"))?;
+        let heel = trial.point(&m.heel, &key("heel"))?;
+        let toe = trial.point(&m.toe, &key("toe"))?;
+        let knee_offset_m =
+            0.5 * (measurements.knee_width_mm[i] + measurements.marker_diameter_mm) * 1e-3;
+        let ankle_offset_m =
+            0.5 * (measurements.ankle_width_mm[i] + measurements.marker_diameter_mm) * 1e-3;
+        let knee = chord(hip, thigh, knee_lat, knee_offset_m)
+            .map_err(|f| KNEE_CENTRE.error(side, trial, &[&m.thigh, &m.knee], f))?;
+        let ankle = chord(knee, tibia, ankle_lat, ankle_offset_m)
+            .map_err(|f| ANKLE_CENTRE.error(side, trial, &[&m.tibia, &m.ankle], f))?;
+        let geometry = LegGeometry {
+            hip: Some(hip),
+            knee: Some(knee),
+            knee_lateral: Some(knee_lat),
+            ankle: Some(ankle),
+            ankle_lateral: Some(ankle_lat),
+        };
+        let degenerate = |segment: &str, groups: &[&[usize]]| CalibrationError::DegenerateAxes {
+            segment: format!("{side} {segment}"),
+            markers: trial.names_of(groups),
+        };
+        let ankle_plane = geometry
+            .shank_ankle_plane(s)
+            .ok_or_else(|| degenerate("shank", &[&m.thigh, &m.knee, &m.tibia, &m.ankle]))?;
+        // The shank's anatomical frame in the static trial: its long axis, and the knee's
+        // epicondylar axis (KJC → KNE) made ⟂ to it.
+        let shank = segment_rotation(knee - ankle, s * (knee_lat - knee))
+            .ok_or_else(|| degenerate("shank", &[&m.thigh, &m.knee, &m.tibia, &m.ankle]))?;
+        let foot = geometry
+            .foot_heel_toe(s, heel, toe)
+            .ok_or_else(|| degenerate("foot", &[&m.heel, &m.toe, &m.ankle]))?;
+        Ok(PigLeg {
+            knee_offset_m,
+            ankle_offset_m,
+            shank_offset: ankle_plane.transpose() * shank,
+            foot_offset: foot.transpose() * shank,
+        })
+    }
+}
+
+/// A joint centre the chord function places in the static trial, as its error names it: the
+/// joint, the joint centre above it (`from`) and the subject measurement (`width`) that sets
+/// its offset.
+struct JointCentre {
+    joint: &'static str,
+    from: &'static str,
+    width: &'static str,
+}
+
+/// The knee centre, placed from the hip centre, THI and KNE.
+const KNEE_CENTRE: JointCentre = JointCentre {
+    joint: "knee",
+    from: "hip centre",
+    width: "knee_width_mm",
+};
+
+/// The ankle centre, placed from the knee centre, TIB and ANK.
+const ANKLE_CENTRE: JointCentre = JointCentre {
+    joint: "ankle",
+    from: "knee centre",
+    width: "ankle_width_mm",
+};
+
+impl JointCentre {
+    /// Why the chord could not place the `side` leg's centre from the wand and lateral marker
+    /// `groups`.
+    fn error(
+        &self,
+        side: &str,
+        trial: &StaticTrial<'_>,
+        groups: &[&[usize]],
+        failure: ChordFailure,
+    ) -> CalibrationError {
+        let JointCentre { joint, from, width } = self;
+        CalibrationError::JointCentre {
+            joint: format!("{side} {joint}"),
+            markers: format!("{from}, {}", trial.names_of(groups)),
+            reason: match failure {
+                ChordFailure::TooClose { distance_m } => format!(
+                    "the lateral marker is {:.0} mm from the {from}, no more than the \
+                     offset the subject's `{width}` and `marker_diameter_mm` give",
+                    distance_m * 1e3
+                ),
+                ChordFailure::Collinear => {
+                    "the wand lies on the line from the joint centre above to the \
+                     lateral marker"
+                        .to_string()
+                }
+            },
+        }
     }
 }
 
