@@ -6,7 +6,8 @@
 //! - after [`pipeline::Pipeline::new`], processing a frame never allocates or blocks;
 //! - signs and frames follow docs/conventions.md everywhere.
 //!
-//! The `genud` binary (`src/bin/genud/`) is the iceoryx2 shell around it.
+//! The `genud` crate (`genud/`) is the iceoryx2 shell around it. This crate depends on no IPC,
+//! logging, CLI or OS crate, so Cargo keeps the pipeline free of I/O.
 //!
 //! ```
 //! use genu_daemon::{config::Config, pipeline::Pipeline};

@@ -29,7 +29,7 @@ fn build_binaries() {
             "build",
             "--quiet",
             "-p",
-            "genu-daemon",
+            "genud",
             "-p",
             "genu-client",
             "--bins",
@@ -56,7 +56,7 @@ pub fn release_bin(name: &str) -> PathBuf {
                 "--quiet",
                 "--release",
                 "-p",
-                "genu-daemon",
+                "genud",
                 "-p",
                 "genu-client",
             ])

@@ -18,7 +18,7 @@ use genu_schemas::services::Topic;
 use genu_schemas::subject::SUBJECT_NAME_BYTES;
 use genu_schemas::{DaemonStatus, Subject};
 
-use crate::ShellError;
+use crate::error::ShellError;
 use crate::session::{NextSession, SessionSlot};
 use crate::stats::{self, LatencyConsumer, SharedCounters};
 use crate::warnings::FaultWarnings;

@@ -4,6 +4,7 @@
 //! threads: the hot thread (ports + pipeline, see `hot_loop`) and the housekeeping thread
 //! (status, latency percentiles, dead-node cleanup). SIGINT/SIGTERM stop both cleanly.
 
+mod error;
 mod hot_loop;
 mod housekeeping;
 mod realtime;
@@ -20,29 +21,12 @@ use clap::Parser;
 
 use genu_daemon::config::{Config, ConfigError, WaitStrategy};
 use genu_daemon::muscles::MuscleModel;
-use genu_daemon::pipeline::PipelineError;
-use genu_schemas::ports::IpcError;
+
+use crate::error::ShellError;
 
 #[global_allocator]
 static ALLOCATOR: genu_daemon::alloc_count::CountingAllocator =
     genu_daemon::alloc_count::CountingAllocator;
-
-/// Errors of the daemon shell.
-#[derive(Debug, thiserror::Error)]
-pub enum ShellError {
-    /// The configuration was rejected.
-    #[error(transparent)]
-    Config(#[from] ConfigError),
-    /// A service or port could not be opened.
-    #[error(transparent)]
-    Ipc(#[from] IpcError),
-    /// The pipeline could not be built.
-    #[error(transparent)]
-    Pipeline(#[from] PipelineError),
-    /// A thread could not be started or died.
-    #[error("{0}")]
-    Thread(String),
-}
 
 /// genu's real-time knee-load daemon.
 ///

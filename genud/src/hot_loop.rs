@@ -15,13 +15,15 @@ use std::time::Duration;
 
 use genu_daemon::config::{Config, WaitStrategy};
 use genu_daemon::muscles::MuscleModel;
-use genu_daemon::pipeline::{EmgFeed, FrameClock, Pipeline};
+use genu_daemon::pipeline::{EmgFeed, FrameClock, Pipeline, PlateOutput};
 use genu_schemas::clock::monotonic_ns;
 use genu_schemas::ports::{Inbox, Outbox, Session};
 use genu_schemas::{EmgFrame, ForcePlateFrame, KinematicsFrame, KneeLoadFrame, StepEvent};
 
-use crate::ShellError;
+use crate::error::ShellError;
 use crate::session::{SESSION_GAP, SessionSlot};
+use crate::stats::{self, LatencyProducer, SharedCounters};
+use genu_daemon::alloc_count;
 
 /// One frame's budget on the monotonic clock: the solvers stop at `deadline_ns`.
 struct Deadline {
@@ -37,9 +39,6 @@ impl FrameClock for Deadline {
         monotonic_ns()
     }
 }
-use crate::stats::{self, LatencyProducer, SharedCounters};
-use genu_daemon::alloc_count;
-
 /// How often the loop looks up from its work: shutdown checks, counters.
 const TICK: Duration = Duration::from_millis(100);
 /// Frames processed before allocation counting starts: the first sends to each new
@@ -54,6 +53,15 @@ enum Event {
     Tick,
     /// SIGINT/SIGTERM or the housekeeping thread asked to stop.
     Shutdown,
+}
+
+/// A plate frame the pipeline has processed, with the instants its latency is judged by.
+struct Received {
+    output: PlateOutput,
+    /// When the frame was taken from its queue (monotonic ns).
+    t_received_ns: u64,
+    /// When its poses and EMG were in and the solvers' budget started (monotonic ns).
+    t_ready_ns: u64,
 }
 
 pub struct HotLoop {
@@ -300,95 +308,117 @@ impl HotLoop {
         (waited, false)
     }
 
+    /// Processes and publishes every queued plate frame.
     fn drain_plates(&mut self) {
-        loop {
-            let mut t_received = 0;
-            let mut wait = (false, false);
-            let mut t_ready = 0;
-            let pipeline = &mut self.pipeline;
-            let kinematics = &self.kinematics;
-            let emg = &self.emg;
-            let emg_feed = &mut self.emg_feed;
-            let budget_ns = self.budget_ns;
-            let pose_wait_ns = self.pose_wait_ns;
-            let output = match self.plates.receive_with(|f| {
-                t_received = monotonic_ns();
-                // Drained only now that the plate frame is in hand: a publisher sends each
-                // pose before the plate frames that follow it, so every pose at or before this
-                // frame's time is queued by now. Draining before the receive raced with a
-                // pose sent in between, and the frame then used the pose before.
-                Self::drain_kinematics(kinematics, pipeline);
-                // A pose that comes another way (a tracker, a bridge) can still be on its way:
-                // hold the frame for it, within the bound, rather than pair it with the one
-                // before as offline processing never would.
-                if pose_wait_ns > 0 {
-                    wait = Self::await_pose(kinematics, pipeline, f.t_ns, t_received, pose_wait_ns);
-                }
-                // Every EMG sample at or before the frame's instant, as offline order gives
-                // them; later ones stay held. EMG is not waited for: a late sample goes in
-                // before the next frame, and the frame uses the estimate it has
-                // (`[emg] max_age_ms`).
-                emg_feed.feed_until(pipeline, f.t_ns, |slot| {
-                    matches!(emg.receive_with(|e| *slot = *e), Ok(Some(())))
-                });
-                // The solvers' budget starts once the inputs are in.
-                t_ready = monotonic_ns();
-                let deadline = t_ready + budget_ns;
-                // The solvers poll this between working-set changes: a frame over budget
-                // falls back instead of running late.
-                pipeline.process_plates_within(
-                    f,
-                    &mut Deadline {
-                        deadline_ns: deadline,
-                    },
-                )
-            }) {
-                Ok(Some(o)) => o,
-                Ok(None) => {
-                    // Poses keep flowing while plates are quiet; keep the history current.
-                    Self::drain_kinematics(&self.kinematics, &mut self.pipeline);
-                    break;
-                }
-                Err(e) => {
-                    tracing::debug!(error = %e, "plate receive failed");
-                    break;
-                }
-            };
-            self.last_plate_ns = Some(t_received);
-            self.pose_waits += u64::from(wait.0);
-            self.pose_wait_timeouts += u64::from(wait.1);
-            let mut frame = output.frame;
-            frame.t_publish_ns = monotonic_ns();
-            match alloc_count::in_ipc_scope(|| self.knee_load.publish(frame)) {
-                Ok(receivers) => {
-                    self.frames_out += 1;
-                    self.counters
-                        .knee_load_subscribers
-                        .store(receivers as u32, std::sync::atomic::Ordering::Relaxed);
-                }
-                Err(e) => {
-                    SharedCounters::bump(&self.counters.publish_errors);
-                    tracing::debug!(error = %e, "knee_load send failed");
-                }
-            }
-            let latency_ns = monotonic_ns() - t_received;
-            // iceoryx2 sets up a subscriber that joined since the last notify inside this call:
-            // its allocations are iceoryx2's, not the pipeline's.
-            alloc_count::in_ipc_scope(|| self.knee_load.notify());
-            for step in output.steps.iter().flatten() {
-                if alloc_count::in_ipc_scope(|| self.steps.send(*step)).is_ok() {
-                    self.steps_out += 1;
-                } else {
-                    SharedCounters::bump(&self.counters.publish_errors);
-                }
-            }
-            // A wait for a late pose is latency, but not the solvers' lateness.
-            if latency_ns - (t_ready - t_received) > self.budget_ns {
-                self.deadline_misses += 1;
-            }
-            stats::record_latency(&mut self.latency, &self.counters, latency_ns);
-            self.publish_counters();
+        while let Some(received) = self.receive_plates() {
+            self.publish(received);
         }
+    }
+
+    /// Takes the next plate frame, brings in the poses and EMG samples offline order gives
+    /// it, and runs the pipeline on it in place in shared memory. `None` when no frame is
+    /// queued (the pose history is then brought up to date) or the receive failed.
+    fn receive_plates(&mut self) -> Option<Received> {
+        let mut t_received = 0;
+        let mut wait = (false, false);
+        let mut t_ready = 0;
+        let pipeline = &mut self.pipeline;
+        let kinematics = &self.kinematics;
+        let emg = &self.emg;
+        let emg_feed = &mut self.emg_feed;
+        let budget_ns = self.budget_ns;
+        let pose_wait_ns = self.pose_wait_ns;
+        let output = match self.plates.receive_with(|f| {
+            t_received = monotonic_ns();
+            // Drained only now that the plate frame is in hand: a publisher sends each
+            // pose before the plate frames that follow it, so every pose at or before this
+            // frame's time is queued by now. Draining before the receive raced with a
+            // pose sent in between, and the frame then used the pose before.
+            Self::drain_kinematics(kinematics, pipeline);
+            // A pose that comes another way (a tracker, a bridge) can still be on its way:
+            // hold the frame for it, within the bound, rather than pair it with the one
+            // before as offline processing never would.
+            if pose_wait_ns > 0 {
+                wait = Self::await_pose(kinematics, pipeline, f.t_ns, t_received, pose_wait_ns);
+            }
+            // Every EMG sample at or before the frame's instant, as offline order gives
+            // them; later ones stay held. EMG is not waited for: a late sample goes in
+            // before the next frame, and the frame uses the estimate it has
+            // (`[emg] max_age_ms`).
+            emg_feed.feed_until(pipeline, f.t_ns, |slot| {
+                matches!(emg.receive_with(|e| *slot = *e), Ok(Some(())))
+            });
+            // The solvers' budget starts once the inputs are in.
+            t_ready = monotonic_ns();
+            let deadline = t_ready + budget_ns;
+            // The solvers poll this between working-set changes: a frame over budget
+            // falls back instead of running late.
+            pipeline.process_plates_within(
+                f,
+                &mut Deadline {
+                    deadline_ns: deadline,
+                },
+            )
+        }) {
+            Ok(Some(o)) => o,
+            Ok(None) => {
+                // Poses keep flowing while plates are quiet; keep the history current.
+                Self::drain_kinematics(&self.kinematics, &mut self.pipeline);
+                return None;
+            }
+            Err(e) => {
+                tracing::debug!(error = %e, "plate receive failed");
+                return None;
+            }
+        };
+        self.last_plate_ns = Some(t_received);
+        self.pose_waits += u64::from(wait.0);
+        self.pose_wait_timeouts += u64::from(wait.1);
+        Some(Received {
+            output,
+            t_received_ns: t_received,
+            t_ready_ns: t_ready,
+        })
+    }
+
+    /// Publishes one processed frame and its steps, then records its latency and counters.
+    fn publish(&mut self, received: Received) {
+        let Received {
+            output,
+            t_received_ns,
+            t_ready_ns,
+        } = received;
+        let mut frame = output.frame;
+        frame.t_publish_ns = monotonic_ns();
+        match alloc_count::in_ipc_scope(|| self.knee_load.publish(frame)) {
+            Ok(receivers) => {
+                self.frames_out += 1;
+                self.counters
+                    .knee_load_subscribers
+                    .store(receivers as u32, std::sync::atomic::Ordering::Relaxed);
+            }
+            Err(e) => {
+                SharedCounters::bump(&self.counters.publish_errors);
+                tracing::debug!(error = %e, "knee_load send failed");
+            }
+        }
+        let latency_ns = monotonic_ns() - t_received_ns;
+        // iceoryx2 sets up a subscriber that joined since the last notify inside this call:
+        // its allocations are iceoryx2's, not the pipeline's.
+        alloc_count::in_ipc_scope(|| self.knee_load.notify());
+        for step in output.steps.iter().flatten() {
+            if alloc_count::in_ipc_scope(|| self.steps.send(*step)).is_ok() {
+                self.steps_out += 1;
+            } else {
+                SharedCounters::bump(&self.counters.publish_errors);
+            }
+        }
+        // A wait for a late pose is latency, but not the solvers' lateness.
+        if latency_ns - (t_ready_ns - t_received_ns) > self.budget_ns {
+            self.deadline_misses += 1;
+        }
+        stats::record_latency(&mut self.latency, &self.counters, latency_ns);
+        self.publish_counters();
     }
 
     fn publish_counters(&mut self) {
