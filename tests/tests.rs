@@ -925,3 +925,105 @@ fn two_subjects_back_to_back_each_get_their_own_body_weight() {
     }
     assert_eq!(start, live.rows.len(), "steps beyond the two trials'");
 }
+
+/// `genu bench qp --replay FILE --json`, parsed.
+fn replay_failing(file: &std::path::Path) -> serde_json::Value {
+    let out = std::process::Command::new(util::bin("genu"))
+        .args(["bench", "qp", "--json", "--replay"])
+        .arg(file)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "replay of {} failed: {}",
+        file.display(),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+#[test]
+fn solves_that_fall_back_are_dumped_within_the_limit_and_replay() {
+    let d = Domain::new("dump");
+    let tmp = TempDir::new("dump");
+    // A budget of 1 ns: every solver is stopped at once, so every stance leg's solve is held
+    // (or failed, before the first good one).
+    let config = tmp.path("genu.toml");
+    std::fs::write(&config, "[solver]\nbudget_us = 0.001\n").unwrap();
+    let dir = tmp.path("failing");
+    let genud = start_genud(
+        &d,
+        &[
+            "--config",
+            config.to_str().unwrap(),
+            "--dump-failing",
+            dir.to_str().unwrap(),
+            "--dump-failing-max",
+            "3",
+        ],
+    );
+    let (sent, _, _) = run_synthetic(&d, &tmp, &["--steps", "4", "--seed", "3"]);
+    let status = d.status_until(Duration::from_secs(10), |s| {
+        s["frames_in"].as_u64() == Some(sent)
+    });
+    assert!(status["fallbacks"].as_u64().unwrap() > 3, "{status}");
+    genud.stop();
+    d.assert_clean();
+    let mut files: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    files.sort();
+    assert_eq!(files.len(), 3, "{files:?}");
+    for file in &files {
+        let replay = replay_failing(file);
+        let dumped = replay["dumped_path"].as_str().unwrap();
+        assert!(dumped == "held" || dumped == "failed", "{replay}");
+        // Unhurried, the same problem solves at the chain's first step.
+        assert_eq!(replay["replayed_path"], "warm", "{replay}");
+        assert_eq!(replay["validation"], serde_json::Value::Null, "{replay}");
+    }
+}
+
+#[test]
+fn a_failing_solve_replays_to_the_same_failure() {
+    use genu_daemon::emg::EmgActivations;
+    use genu_daemon::muscles::SegmentLengths;
+    use genu_daemon::qp::QpProblem;
+    use genu_daemon::static_opt::{FailingFrame, LegLoadInput, SolvePath};
+    let tmp = TempDir::new("replay");
+    // x₀ + x₁ = 3 with both in [0, 1]: infeasible for every solver of the chain.
+    let mut problem = QpProblem::new(2, 1, 0).unwrap();
+    problem.eq_row_mut(0).copy_from_slice(&[1.0, 1.0]);
+    problem.b_eq_mut()[0] = 3.0;
+    problem.set_bounds(0, 0.0, 1.0);
+    problem.set_bounds(1, 0.0, 1.0);
+    // A knee in mid-stance: only the problem is solved again, the load is for the reader.
+    let input = LegLoadInput {
+        q_rad: [0.2, 0.0, 0.0, -0.3, 0.1],
+        external_moments_nm: [20.0, 30.0, 0.0, -40.0, 60.0],
+        external_axial_n: 700.0,
+        kam_nm: 30.0,
+        segment_lengths: SegmentLengths {
+            thigh_length_m: 0.41,
+            shank_length_m: 0.39,
+        },
+        emg: EmgActivations::default(),
+        q_dot_rad_per_s: [0.0; 5],
+    };
+    let frame = FailingFrame {
+        seq: 41,
+        t_ns: 42,
+        leg: genu_schemas::Leg::Right,
+        path: SolvePath::Failed,
+        iterations: 0,
+        input,
+        problem,
+    };
+    let file = tmp.path("failing.json");
+    std::fs::write(&file, frame.to_json()).unwrap();
+    let replay = replay_failing(&file);
+    assert_eq!(replay["dumped_path"], "failed", "{replay}");
+    assert_eq!(replay["replayed_path"], "failed", "{replay}");
+    assert_eq!(replay["cold_status"], "Infeasible", "{replay}");
+}

@@ -191,6 +191,13 @@ pub struct BenchQpArgs {
     /// subject and plate mapping apply on top. Default: the defaults.
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
+    /// Instead of the trial: solve again one solve genud dumped with `--dump-failing`, by the
+    /// same fallback chain, and print each solver's status and median time (--json keys:
+    /// file, seq, leg, n, dumped_path, replayed_path, chain_median_us, cold_status,
+    /// cold_iterations, cold_median_us, clarabel_status, clarabel_iterations,
+    /// clarabel_median_us, validation).
+    #[arg(long, value_name = "FILE", conflicts_with_all = ["trial", "data_dir", "config", "pace_us"])]
+    pub replay: Option<PathBuf>,
 }
 
 #[derive(Debug, Args)]

@@ -14,7 +14,10 @@
 //! each muscle's passive force is a known load on both sides of the rows (`strength`; OpenSim's
 //! static optimisation with `use_muscle_physiology`, Thelen 2003, J Biomech Eng 125:70–77).
 
+mod failing;
 mod strength;
+
+pub use failing::{FAILING_FRAME_FORMAT, FailingFrame, FailingFrameError};
 
 use genu_schemas::{Leg, flags};
 
@@ -70,6 +73,19 @@ impl SolvePath {
             SolvePath::Held => flags::SOLVER_HELD,
             SolvePath::Failed => flags::SOLVER_FAILED,
         }
+    }
+
+    /// The path of a `SolverReport::status` code; `None` for "not run" and unknown codes.
+    pub fn from_code(code: u32) -> Option<SolvePath> {
+        [
+            SolvePath::Warm,
+            SolvePath::Cold,
+            SolvePath::Clarabel,
+            SolvePath::Held,
+            SolvePath::Failed,
+        ]
+        .into_iter()
+        .find(|p| p.code() == code)
     }
 }
 
@@ -698,28 +714,13 @@ impl StaticOptimisation {
                 w.envelope_scale[side] = t;
             }
         }
-        let (path, iterations) = match w.solver.solve(&w.problem, Start::Warm, should_stop) {
-            QpStatus::Optimal => (SolvePath::Warm, w.solver.iterations() as u32),
-            _ => match w.solver.solve(&w.problem, Start::Cold, should_stop) {
-                QpStatus::Optimal => (SolvePath::Cold, w.solver.iterations() as u32),
-                // Clarabel only while there is budget left: a frame that is already late
-                // goes straight to the held solution (Clarabel would stop at its first
-                // iteration anyway, after allocating for its timers).
-                _ => match w
-                    .clarabel
-                    .as_mut()
-                    .filter(|_| !should_stop())
-                    .map(|c| c.solve(&w.problem, should_stop))
-                {
-                    Some(Ok(QpStatus::Optimal)) => (
-                        SolvePath::Clarabel,
-                        w.clarabel.as_ref().map_or(0, ClarabelQp::iterations),
-                    ),
-                    _ if w.has_good => (SolvePath::Held, 0),
-                    _ => (SolvePath::Failed, 0),
-                },
-            },
-        };
+        let (path, iterations) = fallback_chain(
+            &w.problem,
+            &mut w.solver,
+            w.clarabel.as_mut(),
+            w.has_good,
+            should_stop,
+        );
         let n = w.problem.n();
         match path {
             SolvePath::Warm | SolvePath::Cold => {
@@ -791,6 +792,39 @@ impl StaticOptimisation {
             clamped_coordinates: clamped,
             emg_channels_used: w.emg_used,
         }
+    }
+}
+
+/// The fallback chain on a filled problem: the active set warm (from `solver`'s working
+/// set), then cold, then Clarabel while there is budget left, else the last good solution
+/// when there is one (`has_good`). Returns the path and the accepted solve's iterations; the
+/// solution is in `solver` (warm, cold) or `clarabel`. `genu bench qp --replay` runs the same
+/// chain on a dumped problem.
+pub fn fallback_chain(
+    problem: &QpProblem,
+    solver: &mut ActiveSetSolver,
+    clarabel: Option<&mut ClarabelQp>,
+    has_good: bool,
+    should_stop: &mut dyn FnMut() -> bool,
+) -> (SolvePath, u32) {
+    if solver.solve(problem, Start::Warm, should_stop) == QpStatus::Optimal {
+        return (SolvePath::Warm, solver.iterations() as u32);
+    }
+    if solver.solve(problem, Start::Cold, should_stop) == QpStatus::Optimal {
+        return (SolvePath::Cold, solver.iterations() as u32);
+    }
+    // Clarabel only while there is budget left: a frame that is already late goes straight
+    // to the held solution (Clarabel would stop at its first iteration anyway, after
+    // allocating for its timers).
+    if let Some(c) = clarabel.filter(|_| !should_stop())
+        && matches!(c.solve(problem, should_stop), Ok(QpStatus::Optimal))
+    {
+        return (SolvePath::Clarabel, c.iterations());
+    }
+    if has_good {
+        (SolvePath::Held, 0)
+    } else {
+        (SolvePath::Failed, 0)
     }
 }
 

@@ -20,6 +20,7 @@ use genu_schemas::clock::monotonic_ns;
 use genu_schemas::ports::{Inbox, Outbox, Session};
 use genu_schemas::{EmgFrame, ForcePlateFrame, KinematicsFrame, KneeLoadFrame, StepEvent};
 
+use crate::dump::DumpSender;
 use crate::error::ShellError;
 use crate::session::{SESSION_GAP, SessionSlot};
 use crate::stats::{self, LatencyProducer, SharedCounters};
@@ -94,6 +95,8 @@ pub struct HotLoop {
     sessions: Arc<SessionSlot>,
     /// When the last plate frame came (monotonic ns); `None` before the first.
     last_plate_ns: Option<u64>,
+    /// `--dump-failing`: where solves that fell back or failed are copied.
+    dumps: Option<DumpSender>,
 }
 
 impl HotLoop {
@@ -144,7 +147,14 @@ impl HotLoop {
             faults_published: 0,
             sessions,
             last_plate_ns: None,
+            dumps: None,
         })
+    }
+
+    /// Copies each solve that falls back or fails to `dumps` (`--dump-failing`).
+    pub fn with_dumps(mut self, dumps: Option<DumpSender>) -> HotLoop {
+        self.dumps = dumps;
+        self
     }
 
     /// Group delays the pipeline's filters cost, for the start-up log.
@@ -418,6 +428,9 @@ impl HotLoop {
             self.deadline_misses += 1;
         }
         stats::record_latency(&mut self.latency, &self.counters, latency_ns);
+        if let Some(dumps) = &mut self.dumps {
+            dumps.offer(&self.pipeline, &frame);
+        }
         self.publish_counters();
     }
 

@@ -18,6 +18,7 @@ use genu_schemas::services::Topic;
 use genu_schemas::subject::SUBJECT_NAME_BYTES;
 use genu_schemas::{DaemonStatus, Subject};
 
+use crate::dump::DumpWriter;
 use crate::error::ShellError;
 use crate::session::{NextSession, SessionSlot};
 use crate::stats::{self, LatencyConsumer, SharedCounters};
@@ -38,6 +39,8 @@ pub struct Housekeeping {
     /// The muscle model every session's pipeline is built with.
     pub model: MuscleModel,
     pub sessions: Arc<SessionSlot>,
+    /// `--dump-failing`: writes the solves the hot thread queued.
+    pub dumps: Option<DumpWriter>,
     /// The subject in force, as status reports it.
     pub in_force: SubjectInForce,
 }
@@ -96,6 +99,9 @@ impl Housekeeping {
         let mut warnings = FaultWarnings::new();
         while !self.counters.shutdown_requested() {
             std::thread::sleep(POLL);
+            if let Some(dumps) = &mut self.dumps {
+                dumps.write_pending();
+            }
             stats::drain_latencies(&mut self.latency, |ns| {
                 let ns = ns.max(1);
                 // saturating_record clamps outliers beyond the bounds instead of failing.
@@ -124,6 +130,11 @@ impl Housekeeping {
                 warnings.report(&self.counters, Instant::now());
                 last_status = Instant::now();
             }
+        }
+        // What the hot thread queued before it stopped.
+        if let Some(dumps) = &mut self.dumps {
+            dumps.write_pending();
+            tracing::info!(files = dumps.written(), "failing solves dumped");
         }
         Ok(())
     }

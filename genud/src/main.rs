@@ -4,6 +4,7 @@
 //! threads: the hot thread (ports + pipeline, see `hot_loop`) and the housekeeping thread
 //! (status, latency percentiles, dead-node cleanup). SIGINT/SIGTERM stop both cleanly.
 
+mod dump;
 mod error;
 mod hot_loop;
 mod housekeeping;
@@ -49,6 +50,18 @@ struct Args {
     /// Print the resolved configuration and exit.
     #[arg(long)]
     check_config: bool,
+    /// Write each leg's solve that fell back or failed to DIR as a JSON file that
+    /// `genu bench qp --replay` solves again (docs/cli.md).
+    #[arg(long, value_name = "DIR")]
+    dump_failing: Option<PathBuf>,
+    /// With --dump-failing: at most this many files in a run.
+    #[arg(
+        long,
+        value_name = "N",
+        default_value_t = 100,
+        requires = "dump_failing"
+    )]
+    dump_failing_max: u32,
 }
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
@@ -122,8 +135,15 @@ fn resolve(args: &Args) -> Result<(Config, MuscleModel), ConfigError> {
     Ok((cfg, model))
 }
 
-fn run(cfg: Config, model: MuscleModel) -> Result<(), ShellError> {
+fn run(cfg: Config, model: MuscleModel, args: &Args) -> Result<(), ShellError> {
     let counters = Arc::new(stats::SharedCounters::default());
+    let (dump_sender, dump_writer) = match &args.dump_failing {
+        Some(dir) => {
+            let (sender, writer) = dump::dump_queue(dir.clone(), args.dump_failing_max);
+            (Some(sender), Some(writer))
+        }
+        None => (None, None),
+    };
     let (latency_tx, latency_rx) = stats::latency_queue();
     let sessions = Arc::new(session::SessionSlot::default());
     let housekeeping = housekeeping::Housekeeping {
@@ -135,6 +155,7 @@ fn run(cfg: Config, model: MuscleModel) -> Result<(), ShellError> {
         config: cfg.clone(),
         model: model.clone(),
         sessions: Arc::clone(&sessions),
+        dumps: dump_writer,
         in_force: housekeeping::SubjectInForce::of(
             &cfg,
             0,
@@ -149,7 +170,8 @@ fn run(cfg: Config, model: MuscleModel) -> Result<(), ShellError> {
     // The hot loop runs on the main thread, which owns its !Send ports.
     let result = (|| {
         let hot =
-            hot_loop::HotLoop::open(&cfg, model, Arc::clone(&counters), latency_tx, sessions)?;
+            hot_loop::HotLoop::open(&cfg, model, Arc::clone(&counters), latency_tx, sessions)?
+                .with_dumps(dump_sender);
         realtime::apply(&cfg.realtime);
         let (grf_ms, kin_ms) = hot.filter_delays_ms();
         tracing::info!(
@@ -190,6 +212,6 @@ fn start(args: &Args) -> anyhow::Result<()> {
         println!("{cfg:#?}");
         return Ok(());
     }
-    run(cfg, model)?;
+    run(cfg, model, args)?;
     Ok(())
 }

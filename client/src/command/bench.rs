@@ -12,6 +12,7 @@
 //! timed frame, as a live daemon idles between plate frames: caches and the core's power state
 //! cool down in between, and each frame costs more (about twice, on the development VM).
 //! `--pace-spin` idles by spinning instead, which keeps the core awake and to itself.
+//! `--replay FILE` solves one dumped failing solve instead (`bench_replay`).
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -61,6 +62,9 @@ fn trial_path(arg: &Option<PathBuf>) -> anyhow::Result<PathBuf> {
 }
 
 pub fn run(args: BenchQpArgs) -> anyhow::Result<()> {
+    if let Some(file) = &args.replay {
+        return super::bench_replay::run(file, args.json);
+    }
     let path = trial_path(&args.trial)?;
     let recording = Recording::load_from(&path, args.data_dir.as_deref())
         .with_context(|| format!("cannot load {}", path.display()))?;

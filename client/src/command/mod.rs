@@ -4,6 +4,7 @@ pub mod analyze;
 pub mod bench;
 pub mod bench_delay;
 pub mod bench_ipc;
+pub mod bench_replay;
 pub mod demo;
 pub mod feedback;
 pub mod live;

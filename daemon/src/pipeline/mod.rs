@@ -36,7 +36,9 @@ use crate::filter::{BiquadCoefficients, RateEstimate};
 use crate::gait::{StanceDetector, StepAccumulator};
 use crate::kinematics::KinematicsHistory;
 use crate::muscles::{ModelError, MuscleModel};
-use crate::static_opt::{LegLoadInput, StaticOptError, StaticOptimisation};
+use crate::static_opt::{
+    FailingFrame, LegLoadInput, SolvePath, StaticOptError, StaticOptimisation,
+};
 use crate::validate::{PlateBounds, PlateLimits, PoseLimits};
 
 pub use emg_feed::{EmgFeed, EmgRefusal};
@@ -301,6 +303,24 @@ impl Pipeline {
     /// leg that was not solved), so benches can replay the same problems.
     pub fn last_static_inputs(&self) -> [Option<LegLoadInput>; 2] {
         self.last_static_inputs
+    }
+
+    /// The last plate frame's solve of `leg` when it did not end warm (`frame` is that
+    /// frame's output): its problem as filled, its load and its path, for genud's
+    /// `--dump-failing`. Copies into fixed-size storage; no heap.
+    pub fn failing_solve(&self, frame: &KneeLoadFrame, leg: Leg) -> Option<FailingFrame> {
+        let i = leg.index();
+        let report = frame.legs[i].solver;
+        let path = SolvePath::from_code(report.status).filter(|p| *p != SolvePath::Warm)?;
+        Some(FailingFrame {
+            seq: frame.seq,
+            t_ns: frame.t_source_ns,
+            leg,
+            path,
+            iterations: report.iterations,
+            input: self.last_static_inputs[i]?,
+            problem: self.statics.problem(leg).clone(),
+        })
     }
 
     /// The contact geometry in use.
