@@ -12,26 +12,18 @@ use serde::Deserialize;
 use genu_schemas::Leg;
 
 use crate::muscles::{IliotibialBand, ModelError, MuscleModel, QuadricepsLine};
+use crate::source_error::SourceError;
+
+/// What a configuration file is called in a read error.
+pub const CONFIG_FILE: &str = "config file";
 
 /// Why a configuration was rejected.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
-    /// The file could not be read.
-    #[error("cannot read config file {path}: {source}")]
-    Read {
-        /// The file.
-        path: String,
-        /// The OS error.
-        source: std::io::Error,
-    },
-    /// TOML syntax, an unknown key or a wrong type. toml's message names the key and line.
-    #[error("{origin}: {message}")]
-    Parse {
-        /// The file, or `<config>` for an in-memory string.
-        origin: String,
-        /// toml's message, with line and column.
-        message: String,
-    },
+    /// The file could not be read, or its TOML syntax, a key or a type is wrong (toml's
+    /// message names the key and line).
+    #[error(transparent)]
+    Source(#[from] SourceError),
     /// A value is out of range or inconsistent.
     #[error("{origin}:{line}: invalid value for `{key}`: {message}")]
     Invalid {
@@ -598,27 +590,37 @@ pub struct RealtimeConfig {
     pub lock_memory: bool,
 }
 
+/// `v` is finite, > 0 and ≤ `max`, else `key`'s error.
+fn positive(
+    bad: &dyn Fn(&str, String) -> ConfigError,
+    key: &str,
+    v: f64,
+    max: f64,
+) -> Result<(), ConfigError> {
+    if v.is_finite() && v > 0.0 && v <= max {
+        Ok(())
+    } else {
+        Err(bad(key, format!("must be > 0 and ≤ {max}, got {v}")))
+    }
+}
+
 impl Config {
     /// Parses and validates a TOML string. `origin` names it in errors.
     pub fn from_toml(text: &str, origin: &str) -> Result<Config, ConfigError> {
-        let cfg: Config = toml::from_str(text).map_err(|e| ConfigError::Parse {
-            origin: origin.to_string(),
-            message: toml_error_line(text, &e),
-        })?;
+        let cfg: Config = toml::from_str(text)
+            .map_err(|e| SourceError::parse(origin, toml_error_line(text, &e)))?;
         cfg.validate(text, origin)?;
         Ok(cfg)
     }
 
     /// Reads, parses and validates a TOML file.
     pub fn from_file(path: &Path) -> Result<Config, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
-            path: path.display().to_string(),
-            source,
-        })?;
+        let text = SourceError::read_to_string(path, CONFIG_FILE)?;
         Config::from_toml(&text, &path.display().to_string())
     }
 
     /// Checks ranges and consistency. `text` is the source, to find the line of a bad key.
+    /// Sections are checked in file order; the first bad key is the error.
     pub fn validate(&self, text: &str, origin: &str) -> Result<(), ConfigError> {
         let bad = |key: &str, message: String| ConfigError::Invalid {
             origin: origin.to_string(),
@@ -626,13 +628,17 @@ impl Config {
             key: key.to_string(),
             message,
         };
-        let positive = |key: &str, v: f64, max: f64| {
-            if v.is_finite() && v > 0.0 && v <= max {
-                Ok(())
-            } else {
-                Err(bad(key, format!("must be > 0 and ≤ {max}, got {v}")))
-            }
-        };
+        self.check_subject(&bad)?;
+        self.check_signals(&bad)?;
+        self.check_plates(&bad)?;
+        self.check_solver(&bad)?;
+        self.check_ipc(&bad)?;
+        self.emg.validate(&bad)
+    }
+
+    /// `[subject]`: mass, height, legs, the knee and the segment lengths.
+    fn check_subject(&self, bad: &dyn Fn(&str, String) -> ConfigError) -> Result<(), ConfigError> {
+        let positive = |key: &str, v: f64, max: f64| positive(bad, key, v, max);
         let s = &self.subject;
         positive("subject.mass_kg", s.mass_kg, 500.0)?;
         positive("subject.height_m", s.height_m, 3.0)?;
@@ -672,7 +678,12 @@ impl Config {
                 format!("must be within ±20°, got {}", s.knee.plateau_tilt_deg),
             ));
         }
+        Ok(())
+    }
 
+    /// `[signals]`: filters, rates, stance detection and the plausibility limits.
+    fn check_signals(&self, bad: &dyn Fn(&str, String) -> ConfigError) -> Result<(), ConfigError> {
+        let positive = |key: &str, v: f64, max: f64| positive(bad, key, v, max);
         let g = &self.signals;
         for (key, cutoff, max) in [
             ("signals.grf_cutoff_hz", g.grf_cutoff_hz, 500.0),
@@ -729,7 +740,12 @@ impl Config {
         positive("signals.max_time_jump_ms", g.max_time_jump_ms, 60_000.0)?;
         positive("signals.max_lab_extent_m", g.max_lab_extent_m, 1e4)?;
         positive("signals.max_joint_gap_m", g.max_joint_gap_m, 10.0)?;
+        Ok(())
+    }
 
+    /// `[plates]`: the mapping, the surfaces and the COP limits.
+    fn check_plates(&self, bad: &dyn Fn(&str, String) -> ConfigError) -> Result<(), ConfigError> {
+        let positive = |key: &str, v: f64, max: f64| positive(bad, key, v, max);
         if let PlateMapping::Fixed(list) = &self.plates.mapping
             && (list.is_empty() || list.len() > genu_schemas::MAX_PLATES)
         {
@@ -764,7 +780,12 @@ impl Config {
         if let Some(m) = self.plates.cop_foot_max_m {
             positive("plates.cop_foot_max_m", m, 10.0)?;
         }
+        Ok(())
+    }
 
+    /// `[solver]`, `[weights]`, `[strength]` and the envelope's ε.
+    fn check_solver(&self, bad: &dyn Fn(&str, String) -> ConfigError) -> Result<(), ConfigError> {
+        let positive = |key: &str, v: f64, max: f64| positive(bad, key, v, max);
         positive("solver.budget_us", self.solver.budget_us, 1e6)?;
         positive(
             "solver.reserve_strength_nm",
@@ -794,7 +815,12 @@ impl Config {
                 format!("must be 0–1, got {eps}"),
             ));
         }
+        Ok(())
+    }
 
+    /// `[ipc]`, the constant split and `[realtime]`.
+    fn check_ipc(&self, bad: &dyn Fn(&str, String) -> ConfigError) -> Result<(), ConfigError> {
+        let positive = |key: &str, v: f64, max: f64| positive(bad, key, v, max);
         genu_schemas::services::validate_prefix(&self.ipc.prefix)
             .map_err(|e| bad("ipc.prefix", e.to_string()))?;
         let max_buffer = genu_schemas::services::Topic::ForcePlates.qos().max_buffer;
@@ -824,7 +850,7 @@ impl Config {
                 format!("must be 1–99, got {p}"),
             ));
         }
-        self.emg.validate(&bad)
+        Ok(())
     }
 
     /// Loads the muscle model `[subject] model` names (relative paths against `config_dir`),

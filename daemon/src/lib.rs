@@ -32,6 +32,7 @@ pub mod mechanics;
 pub mod muscles;
 pub mod pipeline;
 pub mod qp;
+pub mod source_error;
 pub mod static_opt;
 pub mod subject;
 pub mod validate;

@@ -75,17 +75,34 @@ impl SolvePath {
         }
     }
 
+    /// Every path, in the chain's order.
+    pub const ALL: [SolvePath; 5] = [
+        SolvePath::Warm,
+        SolvePath::Cold,
+        SolvePath::Clarabel,
+        SolvePath::Held,
+        SolvePath::Failed,
+    ];
+
     /// The path of a `SolverReport::status` code; `None` for "not run" and unknown codes.
     pub fn from_code(code: u32) -> Option<SolvePath> {
-        [
-            SolvePath::Warm,
-            SolvePath::Cold,
-            SolvePath::Clarabel,
-            SolvePath::Held,
-            SolvePath::Failed,
-        ]
-        .into_iter()
-        .find(|p| p.code() == code)
+        SolvePath::ALL.into_iter().find(|p| p.code() == code)
+    }
+
+    /// Its name in files and reports: "warm", "cold", "clarabel", "held", "failed".
+    pub fn name(self) -> &'static str {
+        match self {
+            SolvePath::Warm => "warm",
+            SolvePath::Cold => "cold",
+            SolvePath::Clarabel => "clarabel",
+            SolvePath::Held => "held",
+            SolvePath::Failed => "failed",
+        }
+    }
+
+    /// The path of a [`name`](Self::name).
+    pub fn from_name(name: &str) -> Option<SolvePath> {
+        SolvePath::ALL.into_iter().find(|p| p.name() == name)
     }
 }
 
@@ -369,6 +386,80 @@ const ENVELOPE_RELATIVE_TOLERANCE: f64 = 0.05;
 /// …or at most this many newtons.
 const ENVELOPE_ABSOLUTE_TOLERANCE_N: f64 = 1.0;
 
+/// The coordinates balanced, in row order, and how many.
+fn balanced_rows(cfg: &Config) -> ([usize; 5], usize) {
+    let mut rows = [0usize; 5];
+    let mut row_count = 0;
+    for r in DEFAULT_ROWS {
+        rows[row_count] = r;
+        row_count += 1;
+    }
+    if cfg.solver.balance_hip_rotation {
+        rows[row_count] = 2;
+        row_count += 1;
+    }
+    (rows, row_count)
+}
+
+/// Wᵢ and the `[strength]` multiplier of F0 per leg and muscle.
+type PerMuscle = [[f64; MAX_MUSCLES_PER_LEG]; 2];
+
+/// Each muscle's weight (`[weights]` by name or group, else [`default_weight`]) and its
+/// `[strength]` multiplier (1 where not given), per leg.
+fn weights_and_strengths(cfg: &Config, model: &MuscleModel) -> (PerMuscle, PerMuscle) {
+    let mut weights = [[1.0; MAX_MUSCLES_PER_LEG]; 2];
+    let mut strength_factors = [[1.0; MAX_MUSCLES_PER_LEG]; 2];
+    for leg in Leg::BOTH {
+        for (i, m) in model.muscles(leg).iter().enumerate() {
+            weights[leg.index()][i] =
+                by_name_or_group(&cfg.weights, m).unwrap_or_else(|| default_weight(m.group));
+            strength_factors[leg.index()][i] = by_name_or_group(&cfg.strength, m).unwrap_or(1.0);
+        }
+    }
+    (weights, strength_factors)
+}
+
+impl LegWork {
+    /// A leg's problem for `m` muscles and `row_count` balanced coordinates: Hessian 2Wᵢ and
+    /// activations in [0, 1], reserves weighted 2 and unbounded, two compartment rows.
+    fn new(
+        m: usize,
+        row_count: usize,
+        weights: &[f64; MAX_MUSCLES_PER_LEG],
+    ) -> Result<LegWork, QpError> {
+        let n = m + row_count;
+        let mut problem = QpProblem::new(n, row_count, 2)?;
+        for (i, w) in weights[..m].iter().enumerate() {
+            problem.hessian_diag_mut()[i] = 2.0 * w;
+            problem.set_bounds(i, 0.0, 1.0);
+        }
+        for k in 0..row_count {
+            problem.hessian_diag_mut()[m + k] = 2.0;
+            problem.set_bounds(m + k, f64::NEG_INFINITY, f64::INFINITY);
+        }
+        // Without a working Clarabel the chain is warm → cold → hold; say so, don't fail.
+        let clarabel = ClarabelQp::new(&problem).ok();
+        Ok(LegWork {
+            problem,
+            solver: ActiveSetSolver::new(),
+            envelope: [ActiveSetSolver::new(), ActiveSetSolver::new()],
+            envelope_scale: [1.0, 1.0],
+            clarabel,
+            muscles: LegMuscles::default(),
+            strengths: MuscleStrengths::default(),
+            passive: PassiveLoad::default(),
+            last_good: [0.0; MAX_VARS],
+            has_good: false,
+            onset: [OnsetWarmStart::default(); 3],
+            rows_from: None,
+            emg_tracked: 0,
+            base_linear: [0.0; MAX_VARS],
+            cost_constant: 0.0,
+            emg_used: 0,
+        })
+    }
+}
+
 impl StaticOptimisation {
     /// Builds the problems for the model's muscles. Allocates; nothing after this does,
     /// except the Clarabel fallback (one allocation per Clarabel solve, in Clarabel).
@@ -377,26 +468,8 @@ impl StaticOptimisation {
         if physiology == MusclePhysiology::Thelen2003 && !model.has_physiology() {
             return Err(StaticOptError::NoPhysiology);
         }
-        let mut rows = [0usize; 5];
-        let mut row_count = 0;
-        for r in DEFAULT_ROWS {
-            rows[row_count] = r;
-            row_count += 1;
-        }
-        if cfg.solver.balance_hip_rotation {
-            rows[row_count] = 2;
-            row_count += 1;
-        }
-        let mut weights = [[1.0; MAX_MUSCLES_PER_LEG]; 2];
-        let mut strength_factors = [[1.0; MAX_MUSCLES_PER_LEG]; 2];
-        for leg in Leg::BOTH {
-            for (i, m) in model.muscles(leg).iter().enumerate() {
-                weights[leg.index()][i] =
-                    by_name_or_group(&cfg.weights, m).unwrap_or_else(|| default_weight(m.group));
-                strength_factors[leg.index()][i] =
-                    by_name_or_group(&cfg.strength, m).unwrap_or(1.0);
-            }
-        }
+        let (rows, row_count) = balanced_rows(cfg);
+        let (weights, strength_factors) = weights_and_strengths(cfg, &model);
         let scaling = Leg::BOTH.map(|leg| {
             match (
                 cfg.subject.muscle_scaling,
@@ -413,41 +486,11 @@ impl StaticOptimisation {
                 _ => Scaling::NONE,
             }
         });
-        let work = |leg: Leg| -> Result<LegWork, QpError> {
-            let m = model.muscles(leg).len();
-            let n = m + row_count;
-            let mut problem = QpProblem::new(n, row_count, 2)?;
-            for (i, w) in weights[leg.index()][..m].iter().enumerate() {
-                problem.hessian_diag_mut()[i] = 2.0 * w;
-                problem.set_bounds(i, 0.0, 1.0);
-            }
-            for k in 0..row_count {
-                problem.hessian_diag_mut()[m + k] = 2.0;
-                problem.set_bounds(m + k, f64::NEG_INFINITY, f64::INFINITY);
-            }
-            // Without a working Clarabel the chain is warm → cold → hold; say so, don't fail.
-            let clarabel = ClarabelQp::new(&problem).ok();
-            Ok(LegWork {
-                problem,
-                solver: ActiveSetSolver::new(),
-                envelope: [ActiveSetSolver::new(), ActiveSetSolver::new()],
-                envelope_scale: [1.0, 1.0],
-                clarabel,
-                muscles: LegMuscles::default(),
-                strengths: MuscleStrengths::default(),
-                passive: PassiveLoad::default(),
-                last_good: [0.0; MAX_VARS],
-                has_good: false,
-                onset: [OnsetWarmStart::default(); 3],
-                rows_from: None,
-                emg_tracked: 0,
-                base_linear: [0.0; MAX_VARS],
-                cost_constant: 0.0,
-                emg_used: 0,
-            })
-        };
         Ok(StaticOptimisation {
-            legs: [work(Leg::Right)?, work(Leg::Left)?],
+            legs: [
+                LegWork::new(model.muscles(Leg::Right).len(), row_count, &weights[0])?,
+                LegWork::new(model.muscles(Leg::Left).len(), row_count, &weights[1])?,
+            ],
             quadriceps: cfg.subject.quadriceps_line,
             iliotibial_band: cfg.subject.iliotibial_band,
             scaling_source: cfg.subject.muscle_scaling,
@@ -708,12 +751,7 @@ impl StaticOptimisation {
         let clamped = self.fill_problem(leg, load, geometry);
         let w = &mut self.legs[leg.index()];
         let m = w.muscles.count;
-        w.onset[0].prepare(&mut w.solver);
-        for side in 0..2 {
-            if let Some(t) = w.onset[1 + side].prepare(&mut w.envelope[side]) {
-                w.envelope_scale[side] = t;
-            }
-        }
+        w.prepare_warm_starts();
         let (path, iterations) = fallback_chain(
             &w.problem,
             &mut w.solver,
@@ -721,37 +759,14 @@ impl StaticOptimisation {
             w.has_good,
             should_stop,
         );
-        let n = w.problem.n();
-        match path {
-            SolvePath::Warm | SolvePath::Cold => {
-                w.last_good[..n].copy_from_slice(&w.solver.x()[..n])
-            }
-            SolvePath::Clarabel => {
-                if let Some(c) = &w.clarabel {
-                    w.last_good[..n].copy_from_slice(&c.x()[..n]);
-                }
-            }
-            SolvePath::Held | SolvePath::Failed => {}
-        }
-        if matches!(
-            path,
-            SolvePath::Warm | SolvePath::Cold | SolvePath::Clarabel
-        ) {
-            w.has_good = true;
-        }
-        w.onset[0].record(
-            &w.solver,
-            0.0,
-            matches!(path, SolvePath::Warm | SolvePath::Cold),
-        );
-        let x = &w.last_good[..n];
+        w.keep_solution(path);
+        let x = &w.last_good[..w.problem.n()];
         let (axial, frontal) = muscle_knee_load(w, self.physiology, x);
-        let mut reserve_moments_nm = [0.0; 5];
-        let mut reserve_activation_peak = 0.0f64;
-        for (k, &j) in self.rows[..self.row_count].iter().enumerate() {
-            reserve_moments_nm[j] = x[m + k] * self.reserve_strength_nm;
-            reserve_activation_peak = reserve_activation_peak.max(x[m + k].abs());
-        }
+        let (reserve_moments_nm, reserve_activation_peak) = reserve_moments(
+            &self.rows[..self.row_count],
+            &x[m..],
+            self.reserve_strength_nm,
+        );
         let reserve_moment_nm = reserve_moments_nm.iter().map(|r| r.abs()).sum();
         let contact = if path == SolvePath::Failed {
             // `point_contact_external` as published: a compartment that would pull lifts off.
@@ -760,22 +775,14 @@ impl StaticOptimisation {
             let (known_axial_n, known_kam_nm) = known_knee_load(self.physiology, &w.passive, load);
             split_point_contact(geometry, known_axial_n + axial, known_kam_nm + frontal)
         };
-        let (envelope_n, envelope_approximate) = if matches!(
+        let (envelope_n, envelope_approximate) = envelope_of(
+            w,
             path,
-            SolvePath::Warm | SolvePath::Cold | SolvePath::Clarabel
-        ) {
-            let optimum = w.problem.objective(x) + w.cost_constant;
-            envelope(
-                w,
-                contact.medial_n,
-                optimum,
-                self.envelope_epsilon,
-                LEG_ITERATION_BUDGET.saturating_sub(iterations as usize),
-                should_stop,
-            )
-        } else {
-            ((contact.medial_n, contact.medial_n), true)
-        };
+            contact.medial_n,
+            self.envelope_epsilon,
+            iterations,
+            should_stop,
+        );
         LegSolution {
             path,
             iterations,
@@ -793,6 +800,59 @@ impl StaticOptimisation {
             emg_channels_used: w.emg_used,
         }
     }
+}
+
+impl LegWork {
+    /// Each solver's warm start for this solve: from the last loading's onset when this solve
+    /// starts a loading.
+    fn prepare_warm_starts(&mut self) {
+        self.onset[0].prepare(&mut self.solver);
+        for side in 0..2 {
+            if let Some(t) = self.onset[1 + side].prepare(&mut self.envelope[side]) {
+                self.envelope_scale[side] = t;
+            }
+        }
+    }
+
+    /// Keeps the activations of a solve that succeeded as the last good ones, and records the
+    /// main solver's working set for the next loading.
+    fn keep_solution(&mut self, path: SolvePath) {
+        let n = self.problem.n();
+        match path {
+            SolvePath::Warm | SolvePath::Cold => {
+                self.last_good[..n].copy_from_slice(&self.solver.x()[..n])
+            }
+            SolvePath::Clarabel => {
+                if let Some(c) = &self.clarabel {
+                    self.last_good[..n].copy_from_slice(&c.x()[..n]);
+                }
+            }
+            SolvePath::Held | SolvePath::Failed => {}
+        }
+        if matches!(
+            path,
+            SolvePath::Warm | SolvePath::Cold | SolvePath::Clarabel
+        ) {
+            self.has_good = true;
+        }
+        self.onset[0].record(
+            &self.solver,
+            0.0,
+            matches!(path, SolvePath::Warm | SolvePath::Cold),
+        );
+    }
+}
+
+/// Rⱼρⱼ per balanced coordinate in wire order (`rows`, the reserves' activations `reserves`
+/// in row order), and the largest |ρⱼ|.
+fn reserve_moments(rows: &[usize], reserves: &[f64], strength_nm: f64) -> ([f64; 5], f64) {
+    let mut moments_nm = [0.0; 5];
+    let mut peak = 0.0f64;
+    for (&j, &rho) in rows.iter().zip(reserves) {
+        moments_nm[j] = rho * strength_nm;
+        peak = peak.max(rho.abs());
+    }
+    (moments_nm, peak)
 }
 
 /// The fallback chain on a filled problem: the active set warm (from `solver`'s working
@@ -859,6 +919,33 @@ fn known_knee_load(
     }
 }
 
+/// The envelope after a solve on `path` that took `iterations`: searched on what is left of
+/// the leg's iteration budget when a solver succeeded, else the point `medial_n`, approximate.
+fn envelope_of(
+    w: &mut LegWork,
+    path: SolvePath,
+    medial_n: f64,
+    epsilon: f64,
+    iterations: u32,
+    should_stop: &mut dyn FnMut() -> bool,
+) -> ((f64, f64), bool) {
+    if !matches!(
+        path,
+        SolvePath::Warm | SolvePath::Cold | SolvePath::Clarabel
+    ) {
+        return ((medial_n, medial_n), true);
+    }
+    let optimum = w.problem.objective(&w.last_good[..w.problem.n()]) + w.cost_constant;
+    envelope(
+        w,
+        medial_n,
+        optimum,
+        epsilon,
+        LEG_ITERATION_BUDGET.saturating_sub(iterations as usize),
+        should_stop,
+    )
+}
+
 /// The envelope of F_M over {a feasible, cost(a) ≤ (1+ε)·cost*} (Lundberg et al. 2013's
 /// solution space), from one or two warm active-set solves per bound and frame.
 ///
@@ -906,58 +993,18 @@ fn envelope(
     let mut approximate = false;
     let mut gradient = [0.0; MAX_VARS];
     gradient[..n].copy_from_slice(w.problem.in_row(0));
-    // Unconstrained, the tilt t·g costs e = ½t²·gᵀH⁻¹g, so t₀ = √(2E/gᵀH⁻¹g) meets the budget;
-    // constraints only slow the cost's growth, so the right t is at least t₀. When the bound
-    // is a constraint (F_M ≥ 0, or every muscle that moves F_M at a limit) the cost stops
-    // growing with t and the correction would raise t without end: 251 937 on one frame of the
-    // bundled trial, with a tilt so large that the solve lost seven digits. The ceiling is far
-    // above any t a budget needs, and the certificate's gap (E − e)/t is negligible there.
-    let curvature: f64 = gradient[..n]
-        .iter()
-        .zip(w.problem.hessian_diag())
-        .map(|(g, h)| g * g / h)
-        .sum();
-    let t_ceiling = if curvature > 0.0 {
-        ENVELOPE_T_CEILING * (2.0 * budget / curvature).sqrt()
-    } else {
-        f64::INFINITY
-    };
+    let t_ceiling = tilt_ceiling(&gradient[..n], w.problem.hessian_diag(), budget);
     for (side, sign) in [(0usize, 1.0f64), (1, -1.0)] {
-        // Best improvement over the optimum's F_M, and the least certified upper bound on it.
-        let (mut improvement, mut certified) = (0.0f64, f64::INFINITY);
-        let mut solved = false;
-        for _ in 0..ENVELOPE_SOLVES_PER_BOUND {
-            let t = w.envelope_scale[side].max(1e-9).min(t_ceiling);
-            let tilted = w.problem.linear_mut().iter_mut().zip(&w.base_linear[..n]);
-            for ((l, base), g) in tilted.zip(&gradient[..n]) {
-                *l = base + sign * t * g;
-            }
-            let limit = ENVELOPE_ITERATION_LIMIT.min(iterations_left);
-            w.envelope[side].set_iteration_limit(limit);
-            let status = w.envelope[side].solve(&w.problem, Start::Warm, should_stop);
-            iterations_left -= w.envelope[side].iterations().min(iterations_left);
-            solved = status == QpStatus::Optimal;
-            let Some(step) = segment_to_budget(
-                &w.problem,
-                &w.base_linear[..n],
-                &w.last_good[..n],
-                w.envelope[side].x(),
-                budget,
-            ) else {
-                break;
-            };
-            // −sign·slope > 0: F_M moves the way this side wants (down for the minimum).
-            improvement = improvement.max(-sign * step.slope * step.theta);
-            if !solved || step.excess_at_end <= 0.0 {
-                break;
-            }
-            certified = certified.min(-sign * step.slope + (budget - step.excess_at_end) / t);
-            w.envelope_scale[side] =
-                (t * (budget / step.excess_at_end).sqrt().clamp(0.1, 10.0)).min(t_ceiling);
-            if certified_within_tolerance(certified, improvement) {
-                break;
-            }
-        }
+        let (improvement, certified, solved) = envelope_bound(
+            w,
+            side,
+            sign,
+            &gradient[..n],
+            budget,
+            t_ceiling,
+            &mut iterations_left,
+            should_stop,
+        );
         bounds[side] = medial_at_optimum - sign * improvement;
         approximate |= !certified_within_tolerance(certified, improvement);
         w.onset[1 + side].record(&w.envelope[side], w.envelope_scale[side], solved);
@@ -970,6 +1017,80 @@ fn envelope(
         ),
         approximate,
     )
+}
+
+/// The largest tilt t the envelope tries for a budget of `budget` over the optimum's cost.
+fn tilt_ceiling(gradient: &[f64], hessian_diag: &[f64], budget: f64) -> f64 {
+    // Unconstrained, the tilt t·g costs e = ½t²·gᵀH⁻¹g, so t₀ = √(2E/gᵀH⁻¹g) meets the budget;
+    // constraints only slow the cost's growth, so the right t is at least t₀. When the bound
+    // is a constraint (F_M ≥ 0, or every muscle that moves F_M at a limit) the cost stops
+    // growing with t and the correction would raise t without end: 251 937 on one frame of the
+    // bundled trial, with a tilt so large that the solve lost seven digits. The ceiling is far
+    // above any t a budget needs, and the certificate's gap (E − e)/t is negligible there.
+    let curvature: f64 = gradient
+        .iter()
+        .zip(hessian_diag)
+        .map(|(g, h)| g * g / h)
+        .sum();
+    if curvature > 0.0 {
+        ENVELOPE_T_CEILING * (2.0 * budget / curvature).sqrt()
+    } else {
+        f64::INFINITY
+    }
+}
+
+/// One bound of the envelope (`sign` +1 the minimum, −1 the maximum; `side` its solver):
+/// up to [`ENVELOPE_SOLVES_PER_BOUND`] warm solves of the tilted problem, each met on the
+/// budget along the segment from the optimum. Returns the best improvement over the
+/// optimum's F_M, the least certified bound on it, and whether the last solve completed.
+#[allow(clippy::too_many_arguments)] // the envelope's state for one bound, named
+fn envelope_bound(
+    w: &mut LegWork,
+    side: usize,
+    sign: f64,
+    gradient: &[f64],
+    budget: f64,
+    t_ceiling: f64,
+    iterations_left: &mut usize,
+    should_stop: &mut dyn FnMut() -> bool,
+) -> (f64, f64, bool) {
+    let n = w.problem.n();
+    // Best improvement over the optimum's F_M, and the least certified upper bound on it.
+    let (mut improvement, mut certified) = (0.0f64, f64::INFINITY);
+    let mut solved = false;
+    for _ in 0..ENVELOPE_SOLVES_PER_BOUND {
+        let t = w.envelope_scale[side].max(1e-9).min(t_ceiling);
+        let tilted = w.problem.linear_mut().iter_mut().zip(&w.base_linear[..n]);
+        for ((l, base), g) in tilted.zip(gradient) {
+            *l = base + sign * t * g;
+        }
+        let limit = ENVELOPE_ITERATION_LIMIT.min(*iterations_left);
+        w.envelope[side].set_iteration_limit(limit);
+        let status = w.envelope[side].solve(&w.problem, Start::Warm, should_stop);
+        *iterations_left -= w.envelope[side].iterations().min(*iterations_left);
+        solved = status == QpStatus::Optimal;
+        let Some(step) = segment_to_budget(
+            &w.problem,
+            &w.base_linear[..n],
+            &w.last_good[..n],
+            w.envelope[side].x(),
+            budget,
+        ) else {
+            break;
+        };
+        // −sign·slope > 0: F_M moves the way this side wants (down for the minimum).
+        improvement = improvement.max(-sign * step.slope * step.theta);
+        if !solved || step.excess_at_end <= 0.0 {
+            break;
+        }
+        certified = certified.min(-sign * step.slope + (budget - step.excess_at_end) / t);
+        w.envelope_scale[side] =
+            (t * (budget / step.excess_at_end).sqrt().clamp(0.1, 10.0)).min(t_ceiling);
+        if certified_within_tolerance(certified, improvement) {
+            break;
+        }
+    }
+    (improvement, certified, solved)
 }
 
 /// Whether a bound that improves on the optimum's F_M by `improvement` is within tolerance of
@@ -1033,6 +1154,34 @@ fn segment_to_budget(
             theta_max = if limit > 0.0 { limit } else { 0.0 };
         }
     }
+    let theta_max = equality_rows_limit(p, optimum, y, theta_max)?;
+    let theta_max = inequality_rows_limit(p, optimum, y, theta_max);
+    if !(alpha.is_finite() && beta.is_finite() && slope.is_finite()) {
+        return None;
+    }
+    // cost* + θβ + ½θ²α = cost* + budget; β ≥ 0 at an optimum (d is a feasible direction).
+    let beta = beta.max(0.0);
+    let theta_budget = if alpha > 0.0 {
+        (-beta + (beta * beta + 2.0 * alpha * budget).sqrt()) / alpha
+    } else {
+        0.0
+    };
+    Some(BudgetStep {
+        theta: theta_budget.min(theta_max),
+        slope,
+        excess_at_end: beta + 0.5 * alpha,
+    })
+}
+
+/// `theta_max` lowered to where the segment from `optimum` through `y` would break an
+/// equality row's tolerance; `None` when `y` itself does not hold one.
+#[inline]
+fn equality_rows_limit(
+    p: &QpProblem,
+    optimum: &[f64],
+    y: &[f64],
+    mut theta_max: f64,
+) -> Option<f64> {
     for j in 0..p.m_eq() {
         let (mut residual, mut scale) = (-p.b_eq()[j], 1.0 + p.b_eq()[j].abs());
         let mut rate = 0.0;
@@ -1058,6 +1207,14 @@ fn segment_to_budget(
             }
         }
     }
+    Some(theta_max)
+}
+
+/// `theta_max` lowered to where the segment from `optimum` through `y` would leave an
+/// inequality row (F ≥ 0).
+#[inline]
+fn inequality_rows_limit(p: &QpProblem, optimum: &[f64], y: &[f64], mut theta_max: f64) -> f64 {
+    let n = p.n();
     for j in 0..p.m_in() {
         let row = p.in_row(j);
         let mut slack = -p.b_in()[j];
@@ -1073,21 +1230,7 @@ fn segment_to_budget(
             }
         }
     }
-    if !(alpha.is_finite() && beta.is_finite() && slope.is_finite()) {
-        return None;
-    }
-    // cost* + θβ + ½θ²α = cost* + budget; β ≥ 0 at an optimum (d is a feasible direction).
-    let beta = beta.max(0.0);
-    let theta_budget = if alpha > 0.0 {
-        (-beta + (beta * beta + 2.0 * alpha * budget).sqrt()) / alpha
-    } else {
-        0.0
-    };
-    Some(BudgetStep {
-        theta: theta_budget.min(theta_max),
-        slope,
-        excess_at_end: beta + 0.5 * alpha,
-    })
+    theta_max
 }
 
 #[cfg(test)]

@@ -17,7 +17,10 @@ use genu_schemas::subject::{
 };
 use genu_schemas::{MAX_PLATES, subject::pad_str};
 
-use crate::config::{Config, ConfigError, KneeConfig, LegName, PlateMapping, PlateTarget};
+use crate::config::{
+    CONFIG_FILE, Config, ConfigError, KneeConfig, LegName, PlateMapping, PlateTarget,
+};
+use crate::source_error::SourceError;
 
 /// Why a subject could not be sent or applied.
 #[derive(Debug, thiserror::Error)]
@@ -102,18 +105,17 @@ pub struct SubjectSettings {
 impl SubjectSettings {
     /// Reads a subject file (or a trial manifest).
     pub fn from_file(path: &std::path::Path) -> Result<SubjectSettings, SubjectError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
-            path: path.display().to_string(),
-            source,
-        })?;
+        let text = SourceError::read_to_string(path, CONFIG_FILE).map_err(ConfigError::from)?;
         SubjectSettings::from_toml(&text, &path.display().to_string())
     }
 
     /// Parses a subject file.
     pub fn from_toml(text: &str, origin: &str) -> Result<SubjectSettings, SubjectError> {
-        let f: SubjectFile = toml::from_str(text).map_err(|e| ConfigError::Parse {
-            origin: origin.to_string(),
-            message: crate::config::toml_error_line(text, &e),
+        let f: SubjectFile = toml::from_str(text).map_err(|e| {
+            ConfigError::from(SourceError::parse(
+                origin,
+                crate::config::toml_error_line(text, &e),
+            ))
         })?;
         Ok(SubjectSettings {
             name: f.subject.name.unwrap_or_default(),
@@ -166,25 +168,7 @@ impl SubjectSettings {
         }
         if let Some(mapping) = &self.plate_mapping {
             s.given |= SUBJECT_PLATE_MAPPING;
-            if let PlateMapping::Fixed(targets) = mapping {
-                if targets.is_empty() || targets.len() > MAX_PLATES {
-                    return Err(field(
-                        "plates.mapping",
-                        format!(
-                            "must list 1–{MAX_PLATES} plates (or be \"auto\"), got {}",
-                            targets.len()
-                        ),
-                    ));
-                }
-                s.plate_count = targets.len() as u8;
-                for (slot, t) in s.plate_mapping.iter_mut().zip(targets) {
-                    *slot = match t {
-                        PlateTarget::Right => PLATE_TO_RIGHT,
-                        PlateTarget::Left => PLATE_TO_LEFT,
-                        PlateTarget::None => PLATE_TO_NONE,
-                    };
-                }
-            }
+            plate_mapping_to_wire(mapping, &mut s, &field)?;
         }
         if let Some(k) = &self.knee {
             s.given |= SUBJECT_KNEE;
@@ -194,30 +178,7 @@ impl SubjectSettings {
         }
         if let Some(weights) = &self.weights {
             s.given |= SUBJECT_WEIGHTS;
-            if weights.len() > MAX_SUBJECT_WEIGHTS {
-                return Err(field(
-                    "weights",
-                    format!(
-                        "a subject carries at most {MAX_SUBJECT_WEIGHTS} weights, got {}",
-                        weights.len()
-                    ),
-                ));
-            }
-            s.weight_count = weights.len() as u8;
-            for (slot, (name, w)) in s.weights.iter_mut().zip(weights) {
-                *slot = MuscleWeight {
-                    name: pad_str(name).ok_or_else(|| {
-                        field(
-                            &format!("weights.{name}"),
-                            format!(
-                                "names at most {} bytes on the wire",
-                                subject::WEIGHT_NAME_BYTES
-                            ),
-                        )
-                    })?,
-                    weight: *w,
-                };
-            }
+            weights_to_wire(weights, &mut s, &field)?;
         }
         Ok(s)
     }
@@ -253,50 +214,13 @@ impl SubjectSettings {
         } else {
             None
         };
-        let plate_mapping = if !given(SUBJECT_PLATE_MAPPING) {
-            None
-        } else if s.plate_count == 0 {
-            Some(PlateMapping::Auto)
+        let plate_mapping = if given(SUBJECT_PLATE_MAPPING) {
+            Some(plate_mapping_from_wire(s, &field)?)
         } else {
-            let n = usize::from(s.plate_count);
-            if n > MAX_PLATES {
-                return Err(field(
-                    "plates.mapping",
-                    format!("lists {n} plates, more than the {MAX_PLATES} a frame carries"),
-                ));
-            }
-            let targets = s.plate_mapping[..n]
-                .iter()
-                .map(|&code| match code {
-                    PLATE_TO_RIGHT => Ok(PlateTarget::Right),
-                    PLATE_TO_LEFT => Ok(PlateTarget::Left),
-                    PLATE_TO_NONE => Ok(PlateTarget::None),
-                    other => Err(field(
-                        "plates.mapping",
-                        format!("has target code {other}; 0 none, 1 right, 2 left"),
-                    )),
-                })
-                .collect::<Result<Vec<_>, _>>()?;
-            Some(PlateMapping::Fixed(targets))
+            None
         };
         let weights = if given(SUBJECT_WEIGHTS) {
-            if usize::from(s.weight_count) > MAX_SUBJECT_WEIGHTS {
-                return Err(field(
-                    "weights",
-                    format!(
-                        "counts {} weights, more than the {MAX_SUBJECT_WEIGHTS} it holds",
-                        s.weight_count
-                    ),
-                ));
-            }
-            let mut map = BTreeMap::new();
-            for (name, w) in s.weights() {
-                if name.is_empty() {
-                    return Err(field("weights", "has an empty or non-UTF-8 name".into()));
-                }
-                map.insert(name.to_string(), w);
-            }
-            Some(map)
+            Some(weights_from_wire(s, &field)?)
         } else {
             None
         };
@@ -348,6 +272,121 @@ impl SubjectSettings {
             cfg.weights = w.clone();
         }
     }
+}
+
+/// A fixed plate mapping into `s` (`"auto"` is no plates listed).
+fn plate_mapping_to_wire(
+    mapping: &PlateMapping,
+    s: &mut Subject,
+    field: &dyn Fn(&str, String) -> SubjectError,
+) -> Result<(), SubjectError> {
+    if let PlateMapping::Fixed(targets) = mapping {
+        if targets.is_empty() || targets.len() > MAX_PLATES {
+            return Err(field(
+                "plates.mapping",
+                format!(
+                    "must list 1–{MAX_PLATES} plates (or be \"auto\"), got {}",
+                    targets.len()
+                ),
+            ));
+        }
+        s.plate_count = targets.len() as u8;
+        for (slot, t) in s.plate_mapping.iter_mut().zip(targets) {
+            *slot = match t {
+                PlateTarget::Right => PLATE_TO_RIGHT,
+                PlateTarget::Left => PLATE_TO_LEFT,
+                PlateTarget::None => PLATE_TO_NONE,
+            };
+        }
+    }
+    Ok(())
+}
+
+/// `[weights]` into `s`: at most [`MAX_SUBJECT_WEIGHTS`], names that fit the wire.
+fn weights_to_wire(
+    weights: &BTreeMap<String, f64>,
+    s: &mut Subject,
+    field: &dyn Fn(&str, String) -> SubjectError,
+) -> Result<(), SubjectError> {
+    if weights.len() > MAX_SUBJECT_WEIGHTS {
+        return Err(field(
+            "weights",
+            format!(
+                "a subject carries at most {MAX_SUBJECT_WEIGHTS} weights, got {}",
+                weights.len()
+            ),
+        ));
+    }
+    s.weight_count = weights.len() as u8;
+    for (slot, (name, w)) in s.weights.iter_mut().zip(weights) {
+        *slot = MuscleWeight {
+            name: pad_str(name).ok_or_else(|| {
+                field(
+                    &format!("weights.{name}"),
+                    format!(
+                        "names at most {} bytes on the wire",
+                        subject::WEIGHT_NAME_BYTES
+                    ),
+                )
+            })?,
+            weight: *w,
+        };
+    }
+    Ok(())
+}
+
+/// The plate mapping `s` gives: none listed is `"auto"`.
+fn plate_mapping_from_wire(
+    s: &Subject,
+    field: &dyn Fn(&str, String) -> SubjectError,
+) -> Result<PlateMapping, SubjectError> {
+    if s.plate_count == 0 {
+        return Ok(PlateMapping::Auto);
+    }
+    let n = usize::from(s.plate_count);
+    if n > MAX_PLATES {
+        return Err(field(
+            "plates.mapping",
+            format!("lists {n} plates, more than the {MAX_PLATES} a frame carries"),
+        ));
+    }
+    let targets = s.plate_mapping[..n]
+        .iter()
+        .map(|&code| match code {
+            PLATE_TO_RIGHT => Ok(PlateTarget::Right),
+            PLATE_TO_LEFT => Ok(PlateTarget::Left),
+            PLATE_TO_NONE => Ok(PlateTarget::None),
+            other => Err(field(
+                "plates.mapping",
+                format!("has target code {other}; 0 none, 1 right, 2 left"),
+            )),
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    Ok(PlateMapping::Fixed(targets))
+}
+
+/// The weights `s` gives, by muscle or group name.
+fn weights_from_wire(
+    s: &Subject,
+    field: &dyn Fn(&str, String) -> SubjectError,
+) -> Result<BTreeMap<String, f64>, SubjectError> {
+    if usize::from(s.weight_count) > MAX_SUBJECT_WEIGHTS {
+        return Err(field(
+            "weights",
+            format!(
+                "counts {} weights, more than the {MAX_SUBJECT_WEIGHTS} it holds",
+                s.weight_count
+            ),
+        ));
+    }
+    let mut map = BTreeMap::new();
+    for (name, w) in s.weights() {
+        if name.is_empty() {
+            return Err(field("weights", "has an empty or non-UTF-8 name".into()));
+        }
+        map.insert(name.to_string(), w);
+    }
+    Ok(map)
 }
 
 /// genud's configuration for a session of subject `s`: `base` with what `s` gives, checked

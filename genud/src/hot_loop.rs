@@ -318,6 +318,39 @@ impl HotLoop {
         (waited, false)
     }
 
+    /// Brings in what offline order gives a plate frame at `t_plate_ns`, received at
+    /// `t_received` (monotonic ns): every queued pose, a late pose within `pose_wait_ns`, and
+    /// the EMG samples at or before it. Returns (waited for a pose, timed out).
+    fn take_inputs(
+        kinematics: &Inbox<KinematicsFrame>,
+        emg: &Inbox<EmgFrame>,
+        emg_feed: &mut EmgFeed,
+        pipeline: &mut Pipeline,
+        (t_plate_ns, t_received): (u64, u64),
+        pose_wait_ns: u64,
+    ) -> (bool, bool) {
+        // Drained only now that the plate frame is in hand: a publisher sends each
+        // pose before the plate frames that follow it, so every pose at or before this
+        // frame's time is queued by now. Draining before the receive raced with a
+        // pose sent in between, and the frame then used the pose before.
+        Self::drain_kinematics(kinematics, pipeline);
+        // A pose that comes another way (a tracker, a bridge) can still be on its way:
+        // hold the frame for it, within the bound, rather than pair it with the one
+        // before as offline processing never would.
+        let mut wait = (false, false);
+        if pose_wait_ns > 0 {
+            wait = Self::await_pose(kinematics, pipeline, t_plate_ns, t_received, pose_wait_ns);
+        }
+        // Every EMG sample at or before the frame's instant, as offline order gives
+        // them; later ones stay held. EMG is not waited for: a late sample goes in
+        // before the next frame, and the frame uses the estimate it has
+        // (`[emg] max_age_ms`).
+        emg_feed.feed_until(pipeline, t_plate_ns, |slot| {
+            matches!(emg.receive_with(|e| *slot = *e), Ok(Some(())))
+        });
+        wait
+    }
+
     /// Processes and publishes every queued plate frame.
     fn drain_plates(&mut self) {
         while let Some(received) = self.receive_plates() {
@@ -340,24 +373,14 @@ impl HotLoop {
         let pose_wait_ns = self.pose_wait_ns;
         let output = match self.plates.receive_with(|f| {
             t_received = monotonic_ns();
-            // Drained only now that the plate frame is in hand: a publisher sends each
-            // pose before the plate frames that follow it, so every pose at or before this
-            // frame's time is queued by now. Draining before the receive raced with a
-            // pose sent in between, and the frame then used the pose before.
-            Self::drain_kinematics(kinematics, pipeline);
-            // A pose that comes another way (a tracker, a bridge) can still be on its way:
-            // hold the frame for it, within the bound, rather than pair it with the one
-            // before as offline processing never would.
-            if pose_wait_ns > 0 {
-                wait = Self::await_pose(kinematics, pipeline, f.t_ns, t_received, pose_wait_ns);
-            }
-            // Every EMG sample at or before the frame's instant, as offline order gives
-            // them; later ones stay held. EMG is not waited for: a late sample goes in
-            // before the next frame, and the frame uses the estimate it has
-            // (`[emg] max_age_ms`).
-            emg_feed.feed_until(pipeline, f.t_ns, |slot| {
-                matches!(emg.receive_with(|e| *slot = *e), Ok(Some(())))
-            });
+            wait = Self::take_inputs(
+                kinematics,
+                emg,
+                emg_feed,
+                pipeline,
+                (f.t_ns, t_received),
+                pose_wait_ns,
+            );
             // The solvers' budget starts once the inputs are in.
             t_ready = monotonic_ns();
             let deadline = t_ready + budget_ns;

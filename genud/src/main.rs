@@ -20,8 +20,9 @@ use std::time::Duration;
 
 use clap::Parser;
 
-use genu_daemon::config::{Config, ConfigError, WaitStrategy};
+use genu_daemon::config::{CONFIG_FILE, Config, ConfigError, WaitStrategy};
 use genu_daemon::muscles::MuscleModel;
+use genu_daemon::source_error::SourceError;
 
 use crate::error::ShellError;
 
@@ -102,10 +103,7 @@ fn init_logging() {
 fn resolve(args: &Args) -> Result<(Config, MuscleModel), ConfigError> {
     let (mut cfg, text, origin) = match &args.config {
         Some(path) => {
-            let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
-                path: path.display().to_string(),
-                source,
-            })?;
+            let text = SourceError::read_to_string(path, CONFIG_FILE)?;
             let origin = path.display().to_string();
             (Config::from_toml(&text, &origin)?, text, origin)
         }

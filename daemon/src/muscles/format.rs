@@ -12,6 +12,7 @@ use super::{
     MAX_MUSCLES_PER_LEG, ModelError, MonomialStep, Muscle, MuscleGroup, MuscleModel,
     SegmentLengths, Terms,
 };
+use crate::source_error::SourceError;
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -181,10 +182,7 @@ struct Builder {
 impl MuscleModel {
     /// Reads and validates a model file.
     pub fn from_file(path: &std::path::Path) -> Result<MuscleModel, ModelError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ModelError::Read {
-            path: path.display().to_string(),
-            source,
-        })?;
+        let text = SourceError::read_to_string(path, "muscle model")?;
         MuscleModel::from_json(&text, &path.display().to_string())
     }
 
@@ -194,10 +192,8 @@ impl MuscleModel {
     /// musculotendon length; `/1` files (from before) must not, and load with physiology
     /// unavailable ([`MuscleModel::has_physiology`] false, lengths NaN).
     pub fn from_json(text: &str, origin: &str) -> Result<MuscleModel, ModelError> {
-        let raw: RawModel = serde_json::from_str(text).map_err(|e| ModelError::Parse {
-            origin: origin.to_string(),
-            message: e.to_string(),
-        })?;
+        let raw: RawModel =
+            serde_json::from_str(text).map_err(|e| SourceError::parse(origin, e.to_string()))?;
         let origin = Origin(origin);
         let physiology = check_header(&raw, &origin)?;
         let segments = [raw.segments.right, raw.segments.left];

@@ -15,6 +15,8 @@ use serde::Deserialize;
 
 use genu_schemas::Leg;
 
+use crate::source_error::SourceError;
+
 mod format;
 pub mod physiology;
 #[cfg(test)]
@@ -46,22 +48,10 @@ const EMBEDDED_MODEL: &str = include_str!("../../../models/gait2392.json");
 /// Why a model file was rejected.
 #[derive(Debug, thiserror::Error)]
 pub enum ModelError {
-    /// The file could not be read.
-    #[error("cannot read muscle model {path}: {source}")]
-    Read {
-        /// The file.
-        path: String,
-        /// The OS error.
-        source: std::io::Error,
-    },
-    /// JSON syntax or shape; serde's message names line and column.
-    #[error("{origin}: {message}")]
-    Parse {
-        /// The file.
-        origin: String,
-        /// What is wrong, with line and column.
-        message: String,
-    },
+    /// The file could not be read, or its JSON syntax or shape is wrong (serde's message names
+    /// line and column).
+    #[error(transparent)]
+    Source(#[from] SourceError),
     /// The content is inconsistent.
     #[error("{origin}: {what}: {message}")]
     Invalid {

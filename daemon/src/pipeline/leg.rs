@@ -91,34 +91,52 @@ impl Pipeline {
                 emg: self.emg_now,
                 q_dot_rad_per_s,
             };
-            self.last_static_inputs[i] = Some(input);
-            let started_ns = clock.now_ns();
-            let so = self
-                .statics
-                .solve_leg(leg, &input, &self.geometry, &mut || clock.budget_spent());
-            out.solver = SolverReport {
-                status: so.path.code(),
-                iterations: so.iterations,
-                solve_ns: clock.now_ns().saturating_sub(started_ns),
-            };
-            *quality |= self.solution_quality(leg, &so);
-            out.envelope_min_n = so.envelope_n.0;
-            out.envelope_max_n = so.envelope_n.1;
-            so.contact
+            self.solve_stance(leg, input, &mut out, quality, clock)
         } else {
             self.statics.leg_unloaded(leg);
             ContactForces::default()
         };
+        self.set_contact(&mut out, &contact, knee.kam_nm);
+        out
+    }
+
+    /// Static optimisation of a stance leg on `input`, timed on `clock`, into `out`'s solver
+    /// report and envelope. Returns the contact forces with muscles.
+    fn solve_stance(
+        &mut self,
+        leg: Leg,
+        input: LegLoadInput,
+        out: &mut LegLoad,
+        quality: &mut u32,
+        clock: &mut dyn FrameClock,
+    ) -> ContactForces {
+        self.last_static_inputs[leg.index()] = Some(input);
+        let started_ns = clock.now_ns();
+        let so = self
+            .statics
+            .solve_leg(leg, &input, &self.geometry, &mut || clock.budget_spent());
+        out.solver = SolverReport {
+            status: so.path.code(),
+            iterations: so.iterations,
+            solve_ns: clock.now_ns().saturating_sub(started_ns),
+        };
+        *quality |= self.solution_quality(leg, &so);
+        out.envelope_min_n = so.envelope_n.0;
+        out.envelope_max_n = so.envelope_n.1;
+        so.contact
+    }
+
+    /// The primary contact forces and the alternatives derived from their total.
+    fn set_contact(&self, out: &mut LegLoad, contact: &ContactForces, kam_nm: f64) {
         out.medial_n = contact.medial_n;
         out.lateral_n = contact.lateral_n;
         out.total_n = contact.total_n;
         out.medial_fraction = contact.medial_fraction();
         out.alternatives.ml_ratio_medial_n =
             self.ml_ratio
-                .medial_share(knee.kam_nm, self.body_weight_n, self.height_m)
+                .medial_share(kam_nm, self.body_weight_n, self.height_m)
                 * contact.total_n;
         out.alternatives.constant_split_medial_n = self.constant_split_medial * contact.total_n;
-        out
     }
 
     /// The bits a static-optimisation solution raises, and the fallback count it bumps.

@@ -237,12 +237,7 @@ impl ClarabelQp {
     pub fn with_mode(template: &QpProblem, mode: ClarabelMode) -> Result<Self, ClarabelQpError> {
         template.validate()?;
         let (n, m_eq, m_in) = (template.n(), template.m_eq(), template.m_in());
-        let mut lower_finite = [false; MAX_VARS];
-        let mut upper_finite = [false; MAX_VARS];
-        for i in 0..n {
-            lower_finite[i] = template.lower()[i].is_finite();
-            upper_finite[i] = template.upper()[i].is_finite();
-        }
+        let (lower_finite, upper_finite) = finite_bounds(template);
         let bound_rows = lower_finite[..n].iter().filter(|f| **f).count()
             + upper_finite[..n].iter().filter(|f| **f).count();
         let rows = m_eq + m_in + bound_rows;
@@ -255,21 +250,8 @@ impl ClarabelQp {
             (0..n).collect(),
             template.hessian_diag().to_vec(),
         );
-        // A: column i holds rows 0..m_eq+m_in (all entries, zeros kept), then its bound rows.
-        let mut colptr = Vec::with_capacity(n + 1);
-        let mut rowval = Vec::new();
-        let mut next_bound_row = m_eq + m_in;
-        colptr.push(0);
-        for i in 0..n {
-            rowval.extend(0..m_eq + m_in);
-            for finite in [lower_finite[i], upper_finite[i]] {
-                if finite {
-                    rowval.push(next_bound_row);
-                    next_bound_row += 1;
-                }
-            }
-            colptr.push(rowval.len());
-        }
+        let (colptr, rowval) =
+            constraint_pattern(m_eq + m_in, &lower_finite[..n], &upper_finite[..n]);
         let mut buffers = Buffers {
             p_values: vec![0.0; n],
             q: vec![0.0; n],
@@ -397,6 +379,13 @@ impl ClarabelQp {
             self.solver.solve();
         }
 
+        self.read_solution(p);
+        Ok(self.status)
+    }
+
+    /// Takes the status, x and the multipliers (in the module's sign convention) from
+    /// Clarabel's solution.
+    fn read_solution(&mut self, p: &QpProblem) {
         let solution = &self.solver.solution;
         self.clarabel_status = solution.status;
         self.iterations = solution.iterations;
@@ -423,7 +412,6 @@ impl ClarabelQp {
             self.bound_multipliers[i] = nu;
         }
         self.objective = p.objective(&self.x[..n]);
-        Ok(self.status)
     }
 
     /// The last solution (meaningful only after `Optimal`); length n.
@@ -467,6 +455,113 @@ impl ClarabelQp {
     }
 }
 
+/// Which of `p`'s bounds are finite, lower and upper.
+fn finite_bounds(p: &QpProblem) -> ([bool; MAX_VARS], [bool; MAX_VARS]) {
+    let mut lower_finite = [false; MAX_VARS];
+    let mut upper_finite = [false; MAX_VARS];
+    for i in 0..p.n() {
+        lower_finite[i] = p.lower()[i].is_finite();
+        upper_finite[i] = p.upper()[i].is_finite();
+    }
+    (lower_finite, upper_finite)
+}
+
+/// A's sparsity pattern (column pointers, row indices): column i holds the `general_rows`
+/// rows (all entries, zeros kept), then a row per finite bound of variable i.
+fn constraint_pattern(
+    general_rows: usize,
+    lower_finite: &[bool],
+    upper_finite: &[bool],
+) -> (Vec<usize>, Vec<usize>) {
+    let mut colptr = Vec::with_capacity(lower_finite.len() + 1);
+    let mut rowval = Vec::new();
+    let mut next_bound_row = general_rows;
+    colptr.push(0);
+    for (&lower, &upper) in lower_finite.iter().zip(upper_finite) {
+        rowval.extend(0..general_rows);
+        for finite in [lower, upper] {
+            if finite {
+                rowval.push(next_bound_row);
+                next_bound_row += 1;
+            }
+        }
+        colptr.push(rowval.len());
+    }
+    (colptr, rowval)
+}
+
+/// Constraint rows in triplet form, with their right-hand sides.
+struct Triplets {
+    rows: Vec<usize>,
+    cols: Vec<usize>,
+    values: Vec<f64>,
+    b: Vec<f64>,
+}
+
+impl Triplets {
+    fn push(&mut self, r: usize, c: usize, v: f64) {
+        self.rows.push(r);
+        self.cols.push(c);
+        self.values.push(v);
+    }
+
+    /// A new row with the one entry `v` in column `c` and right-hand side `rhs`.
+    fn push_row(&mut self, c: usize, v: f64, rhs: f64) {
+        self.push(self.b.len(), c, v);
+        self.b.push(rhs);
+    }
+}
+
+/// `p`'s constraints as Clarabel rows: the equality rows (zero cone), then the inequality
+/// rows and the finite bounds as `s = b − a·x ≥ 0`.
+fn polyhedral_rows(p: &QpProblem) -> Triplets {
+    let (n, m_eq, m_in) = (p.n(), p.m_eq(), p.m_in());
+    let mut t = Triplets {
+        rows: Vec::new(),
+        cols: Vec::new(),
+        values: Vec::new(),
+        b: Vec::new(),
+    };
+    for j in 0..m_eq {
+        for i in 0..n {
+            t.push(j, i, p.eq_row(j)[i]);
+        }
+        t.b.push(p.b_eq()[j]);
+    }
+    for j in 0..m_in {
+        for i in 0..n {
+            t.push(m_eq + j, i, -p.in_row(j)[i]);
+        }
+        t.b.push(-p.b_in()[j]);
+    }
+    for i in 0..n {
+        if p.lower()[i].is_finite() {
+            t.push_row(i, -1.0, -p.lower()[i]);
+        }
+        if p.upper()[i].is_finite() {
+            t.push_row(i, 1.0, p.upper()[i]);
+        }
+    }
+    t
+}
+
+/// Tolerances one to two decades looser than the QP oracle's: at 1e-12 (and at a 1e-10
+/// feasibility tolerance) the envelope's conic problem ends `AlmostSolved` on some of the
+/// bundled trial's frames, while these are still far below the envelope's own tolerance
+/// (5 %, 1 N).
+fn cone_oracle_settings() -> Result<DefaultSettings<f64>, ClarabelQpError> {
+    DefaultSettingsBuilder::default()
+        .verbose(false)
+        .presolve_enable(false)
+        .iterative_refinement_enable(true)
+        .tol_gap_abs(1e-10)
+        .tol_gap_rel(1e-10)
+        .tol_feas(1e-9)
+        .max_iter(500)
+        .build()
+        .map_err(|e| ClarabelQpError::Settings(e.to_string()))
+}
+
 /// The exact extreme of a linear function over the near-optimal set of `p`: the minimum of
 /// `direction·x` over every `x` satisfying `p`'s constraints with objective
 /// `½xᵀHx + gᵀx ≤ cost_budget` (negate `direction` for the maximum). This is the envelope of
@@ -481,42 +576,15 @@ pub fn near_optimal_minimum(
     cost_budget: f64,
 ) -> Result<Option<f64>, ClarabelQpError> {
     p.validate()?;
-    let (n, m_eq, m_in) = (p.n(), p.m_eq(), p.m_in());
+    let (n, m_eq) = (p.n(), p.m_eq());
     if direction.len() != n {
         return Err(ClarabelQpError::DirectionLength {
             expected: n,
             found: direction.len(),
         });
     }
-    let (mut rows, mut cols, mut values, mut b) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
-    let mut push = |r: usize, c: usize, v: f64| {
-        rows.push(r);
-        cols.push(c);
-        values.push(v);
-    };
-    for j in 0..m_eq {
-        for i in 0..n {
-            push(j, i, p.eq_row(j)[i]);
-        }
-        b.push(p.b_eq()[j]);
-    }
-    for j in 0..m_in {
-        for i in 0..n {
-            push(m_eq + j, i, -p.in_row(j)[i]);
-        }
-        b.push(-p.b_in()[j]);
-    }
-    for i in 0..n {
-        if p.lower()[i].is_finite() {
-            push(b.len(), i, -1.0);
-            b.push(-p.lower()[i]);
-        }
-        if p.upper()[i].is_finite() {
-            push(b.len(), i, 1.0);
-            b.push(p.upper()[i]);
-        }
-    }
-    let nonnegative_rows = b.len() - m_eq;
+    let mut a = polyhedral_rows(p);
+    let nonnegative_rows = a.b.len() - m_eq;
     let completed: f64 = (0..n)
         .map(|i| p.linear()[i] * p.linear()[i] / p.hessian_diag()[i])
         .sum();
@@ -524,14 +592,18 @@ pub fn near_optimal_minimum(
     if radius_sq.is_nan() || radius_sq < 0.0 {
         return Ok(None);
     }
-    b.push(radius_sq.sqrt());
+    a.b.push(radius_sq.sqrt());
     for i in 0..n {
         let root = p.hessian_diag()[i].sqrt();
-        push(b.len(), i, -root);
-        b.push(p.linear()[i] / root);
+        a.push_row(i, -root, p.linear()[i] / root);
     }
-    let m = b.len();
-    let a_matrix = CscMatrix::new_from_triplets(m, n, rows, cols, values);
+    let Triplets {
+        rows,
+        cols,
+        values,
+        b,
+    } = a;
+    let a_matrix = CscMatrix::new_from_triplets(b.len(), n, rows, cols, values);
     let p_matrix = CscMatrix::zeros((n, n));
     let mut cones = Vec::with_capacity(3);
     if m_eq > 0 {
@@ -541,19 +613,7 @@ pub fn near_optimal_minimum(
         cones.push(SupportedConeT::NonnegativeConeT(nonnegative_rows));
     }
     cones.push(SupportedConeT::SecondOrderConeT(n + 1));
-    // Tolerances one to two decades looser than the QP oracle's: at 1e-12 (and at a 1e-10
-    // feasibility tolerance) this conic problem ends `AlmostSolved` on some of the bundled
-    // trial's frames, while these are still far below the envelope's own tolerance (5 %, 1 N).
-    let settings = DefaultSettingsBuilder::default()
-        .verbose(false)
-        .presolve_enable(false)
-        .iterative_refinement_enable(true)
-        .tol_gap_abs(1e-10)
-        .tol_gap_rel(1e-10)
-        .tol_feas(1e-9)
-        .max_iter(500)
-        .build()
-        .map_err(|e| ClarabelQpError::Settings(e.to_string()))?;
+    let settings = cone_oracle_settings()?;
     // The objective in units of its largest coefficient (newtons per activation here, so
     // hundreds), which keeps the gap tolerances meaningful.
     let scale = direction

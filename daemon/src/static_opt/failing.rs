@@ -142,29 +142,6 @@ struct FrameFile {
     problem: ProblemFile,
 }
 
-/// The path's name in the file, as `SOLVER_*` names it.
-fn path_name(path: SolvePath) -> &'static str {
-    match path {
-        SolvePath::Warm => "warm",
-        SolvePath::Cold => "cold",
-        SolvePath::Clarabel => "clarabel",
-        SolvePath::Held => "held",
-        SolvePath::Failed => "failed",
-    }
-}
-
-fn path_of(name: &str) -> Option<SolvePath> {
-    [
-        SolvePath::Warm,
-        SolvePath::Cold,
-        SolvePath::Clarabel,
-        SolvePath::Held,
-        SolvePath::Failed,
-    ]
-    .into_iter()
-    .find(|p| path_name(*p) == name)
-}
-
 impl ProblemFile {
     fn of(p: &QpProblem) -> ProblemFile {
         ProblemFile {
@@ -274,7 +251,7 @@ impl FailingFrame {
                 Leg::Left => "left",
             }
             .to_string(),
-            path: path_name(self.path).to_string(),
+            path: self.path.name().to_string(),
             iterations: self.iterations,
             input: InputFile::of(&self.input),
             problem: ProblemFile::of(&self.problem),
@@ -298,7 +275,7 @@ impl FailingFrame {
             "left" => Leg::Left,
             other => return Err(bad("leg", other)),
         };
-        let path = path_of(&file.path).ok_or_else(|| bad("path", &file.path))?;
+        let path = SolvePath::from_name(&file.path).ok_or_else(|| bad("path", &file.path))?;
         Ok(FailingFrame {
             seq: file.seq,
             t_ns: file.t_ns,
