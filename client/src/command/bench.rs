@@ -12,6 +12,7 @@
 //! timed frame, as a live daemon idles between plate frames: caches and the core's power state
 //! cool down in between, and each frame costs more (about twice, on the development VM).
 //! `--pace-spin` idles by spinning instead, which keeps the core awake and to itself.
+//! `--replay FILE` solves one dumped failing solve instead (`bench_replay`).
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -65,6 +66,9 @@ fn trial_path(arg: &Option<PathBuf>) -> anyhow::Result<PathBuf> {
 }
 
 pub fn run(args: BenchQpArgs) -> anyhow::Result<()> {
+    if let Some(file) = &args.replay {
+        return super::bench_replay::run(file, args.json);
+    }
     let (recording, cfg, model, samples, emg) = load(&args)?;
     let mut solvers = time_solvers(&cfg, &model, &samples, &emg)?;
     let (mut t_frame, mut t_frame_best) = time_frames(&args, &cfg, &model, &samples, &emg)?;

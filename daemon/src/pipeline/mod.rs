@@ -36,7 +36,9 @@ use crate::filter::{BiquadCoefficients, RateEstimate};
 use crate::gait::{StanceDetector, StepAccumulator};
 use crate::kinematics::KinematicsHistory;
 use crate::muscles::{ModelError, MuscleModel};
-use crate::static_opt::{LegLoadInput, StaticOptError, StaticOptimisation};
+use crate::static_opt::{
+    FailingFrame, LegLoadInput, SolvePath, StaticOptError, StaticOptimisation,
+};
 use crate::validate::{PlateBounds, PlateLimits, PoseLimits};
 
 pub use emg_feed::{EmgFeed, EmgRefusal};
@@ -172,6 +174,21 @@ pub struct PlateOutput {
     pub steps: [Option<StepEvent>; 2],
 }
 
+impl PlateOutput {
+    /// The output of plate frame `input` before anything is computed: its seq and time, no
+    /// load, no step.
+    fn of(input: &ForcePlateFrame) -> PlateOutput {
+        PlateOutput {
+            frame: KneeLoadFrame {
+                seq: input.seq,
+                t_source_ns: input.t_ns,
+                ..KneeLoadFrame::default()
+            },
+            steps: [None, None],
+        }
+    }
+}
+
 /// Per-leg gait state.
 #[derive(Debug, Clone)]
 struct LegState {
@@ -303,6 +320,24 @@ impl Pipeline {
         self.last_static_inputs
     }
 
+    /// The last plate frame's solve of `leg` when it did not end warm (`frame` is that
+    /// frame's output): its problem as filled, its load and its path, for genud's
+    /// `--dump-failing`. Copies into fixed-size storage; no heap.
+    pub fn failing_solve(&self, frame: &KneeLoadFrame, leg: Leg) -> Option<FailingFrame> {
+        let i = leg.index();
+        let report = frame.legs[i].solver;
+        let path = SolvePath::from_code(report.status).filter(|p| *p != SolvePath::Warm)?;
+        Some(FailingFrame {
+            seq: frame.seq,
+            t_ns: frame.t_source_ns,
+            leg,
+            path,
+            iterations: report.iterations,
+            input: self.last_static_inputs[i]?,
+            problem: self.statics.problem(leg).clone(),
+        })
+    }
+
     /// The contact geometry in use.
     pub fn contact_geometry(&self) -> &ContactGeometry {
         &self.geometry
@@ -422,25 +457,13 @@ impl Pipeline {
         if !check.accepted() {
             return self.republish_rejected(input, check.quality);
         }
-        let mut output = PlateOutput {
-            frame: KneeLoadFrame {
-                seq: input.seq,
-                t_source_ns: input.t_ns,
-                ..KneeLoadFrame::default()
-            },
-            steps: [None, None],
-        };
+        let mut output = PlateOutput::of(input);
         let mut frame_quality =
             check.quality | self.cross_boundaries(check.restarts(), &mut output.steps);
         self.last_static_inputs = [None, None];
         self.observe_plate_rate(input.t_ns);
 
-        let aligned = self.kinematics.sample_at(input.t_ns, self.interpolate);
-        let kinematics_quality = match &aligned {
-            None => flags::NO_KINEMATICS,
-            Some(a) if a.age_ns > self.max_age_ns => flags::STALE_KINEMATICS,
-            Some(_) => 0,
-        };
+        let (aligned, kinematics_quality) = self.align_kinematics(input.t_ns);
         let leg_poses = Leg::BOTH.map(|leg| aligned.as_ref().and_then(|a| a.sample.leg_poses(leg)));
         let feet_xy = Leg::BOTH.map(|leg| aligned.as_ref().and_then(|a| a.sample.foot_xy(leg)));
 
@@ -458,44 +481,81 @@ impl Pipeline {
         self.emg_now = self.emg.as_ref().map_or_else(EmgActivations::default, |p| {
             p.activations_at(input.t_ns, self.emg_max_age_ns)
         });
+        let frame = FrameInputs {
+            t_ns: input.t_ns,
+            quality: frame_quality | kinematics_quality,
+            aligned: aligned.as_ref(),
+            leg_poses: &leg_poses,
+            loads: &loads,
+        };
         for leg in Leg::BOTH {
             let i = leg.index();
             if !self.legs_enabled[i] {
                 continue;
             }
-            let mut quality = frame_quality | kinematics_quality;
-            if let Some(a) = &aligned {
-                if leg_poses[i].is_none() {
-                    quality |= flags::SEGMENT_INVALID;
-                }
-                if a.sample.leg_implausible(leg) {
-                    quality |= flags::POSE_IMPLAUSIBLE;
-                }
-            }
-            if !loads.has_plate[i] {
-                quality |= flags::NO_PLATE;
-            }
-            if loads.unowned[i] {
-                quality |= flags::PLATE_UNASSIGNED;
-            }
-            any_stale |= quality & flags::EXCLUDE_FROM_PEAKS != 0;
-            let poses = leg_poses[i]
-                .as_ref()
-                .zip(aligned.as_ref().map(|a| a.sample.t_ns));
-            let mut out = self.leg_load(leg, poses, &loads, &mut quality, clock);
-            let step = self.track_stance(leg, input.t_ns, &out, &mut quality, loads.unowned[i]);
+            let (out, step, stale) = self.process_leg(leg, &frame, clock);
+            any_stale |= stale;
+            all_quality |= out.quality;
             output.steps[i] = output.steps[i].or(step);
-            out.stance = u32::from(self.legs[i].detector.in_stance());
-            out.quality = quality;
-            all_quality |= quality;
             output.frame.legs[i] = out;
         }
-        // A stance ended here by silent kinematics is a discontinuity of the whole frame.
+        output.frame.quality =
+            self.close_frame(frame_quality, all_quality, loads.quality, any_stale);
+        self.last_output = output.frame;
+        output
+    }
+
+    /// The poses aligned with a plate frame at `t_ns`, and their quality: none, or stale past
+    /// `[signals]`' age limit.
+    fn align_kinematics(&self, t_ns: u64) -> (Option<crate::kinematics::AlignedKinematics>, u32) {
+        let aligned = self.kinematics.sample_at(t_ns, self.interpolate);
+        let quality = match &aligned {
+            None => flags::NO_KINEMATICS,
+            Some(a) if a.age_ns > self.max_age_ns => flags::STALE_KINEMATICS,
+            Some(_) => 0,
+        };
+        (aligned, quality)
+    }
+
+    /// One leg's part of a plate frame: its input flags, its load (mechanics, static
+    /// optimisation, contact forces) and its stance, with the quality it ends with; and
+    /// whether its inputs alone already exclude it from peaks (stale, for the counters).
+    fn process_leg(
+        &mut self,
+        leg: Leg,
+        frame: &FrameInputs<'_>,
+        clock: &mut dyn FrameClock,
+    ) -> (genu_schemas::LegLoad, Option<StepEvent>, bool) {
+        let i = leg.index();
+        let pose_missing = frame.leg_poses[i].is_none();
+        let mut quality =
+            frame.quality | leg_input_quality(leg, frame.aligned, pose_missing, frame.loads);
+        let stale = quality & flags::EXCLUDE_FROM_PEAKS != 0;
+        let poses = frame.leg_poses[i]
+            .as_ref()
+            .zip(frame.aligned.map(|a| a.sample.t_ns));
+        let mut out = self.leg_load(leg, poses, frame.loads, &mut quality, clock);
+        let unowned = frame.loads.unowned[i];
+        let step = self.track_stance(leg, frame.t_ns, &out, &mut quality, unowned);
+        out.stance = u32::from(self.legs[i].detector.in_stance());
+        out.quality = quality;
+        (out, step, stale)
+    }
+
+    /// The frame's own quality once its legs are done, counting what the frame was: a stance
+    /// ended by silent kinematics is a discontinuity of the whole frame, and a frame with a
+    /// stale leg is stale.
+    fn close_frame(
+        &mut self,
+        frame_quality: u32,
+        all_quality: u32,
+        loads_quality: u32,
+        any_stale: bool,
+    ) -> u32 {
         let silenced = all_quality & flags::STREAM_RESTART & !frame_quality;
         if silenced != 0 {
             self.counters.discontinuities += 1;
         }
-        output.frame.quality = frame_quality | silenced | loads.quality;
         if any_stale {
             self.counters.stale += 1;
         }
@@ -504,7 +564,43 @@ impl Pipeline {
             &mut self.faults.revision,
             all_quality,
         );
-        self.last_output = output.frame;
-        output
+        frame_quality | silenced | loads_quality
     }
+}
+
+/// What every leg of one plate frame shares: its time, the frame's and the kinematics'
+/// quality, the aligned poses and the loads assigned to the legs.
+struct FrameInputs<'a> {
+    t_ns: u64,
+    quality: u32,
+    aligned: Option<&'a crate::kinematics::AlignedKinematics>,
+    leg_poses: &'a [Option<crate::mechanics::LegPoses>; 2],
+    loads: &'a plates::LegLoads,
+}
+
+/// The flags `leg`'s inputs give it in this frame: its pose missing or implausible in the
+/// aligned kinematics, no plate under it, or a load no seen foot could own.
+fn leg_input_quality(
+    leg: Leg,
+    aligned: Option<&crate::kinematics::AlignedKinematics>,
+    pose_missing: bool,
+    loads: &plates::LegLoads,
+) -> u32 {
+    let i = leg.index();
+    let mut quality = 0;
+    if let Some(a) = aligned {
+        if pose_missing {
+            quality |= flags::SEGMENT_INVALID;
+        }
+        if a.sample.leg_implausible(leg) {
+            quality |= flags::POSE_IMPLAUSIBLE;
+        }
+    }
+    if !loads.has_plate[i] {
+        quality |= flags::NO_PLATE;
+    }
+    if loads.unowned[i] {
+        quality |= flags::PLATE_UNASSIGNED;
+    }
+    quality
 }

@@ -4,6 +4,8 @@
 //! threads: the hot thread (ports + pipeline, see `hot_loop`) and the housekeeping thread
 //! (status, latency percentiles, dead-node cleanup). SIGINT/SIGTERM stop both cleanly.
 
+mod dump;
+mod error;
 mod hot_loop;
 mod housekeeping;
 mod realtime;
@@ -18,31 +20,15 @@ use std::time::Duration;
 
 use clap::Parser;
 
-use genu_daemon::config::{Config, ConfigError, WaitStrategy};
+use genu_daemon::config::{CONFIG_FILE, Config, ConfigError, WaitStrategy};
 use genu_daemon::muscles::MuscleModel;
-use genu_daemon::pipeline::PipelineError;
-use genu_schemas::ports::IpcError;
+use genu_daemon::source_error::SourceError;
+
+use crate::error::ShellError;
 
 #[global_allocator]
 static ALLOCATOR: genu_daemon::alloc_count::CountingAllocator =
     genu_daemon::alloc_count::CountingAllocator;
-
-/// Errors of the daemon shell.
-#[derive(Debug, thiserror::Error)]
-pub enum ShellError {
-    /// The configuration was rejected.
-    #[error(transparent)]
-    Config(#[from] ConfigError),
-    /// A service or port could not be opened.
-    #[error(transparent)]
-    Ipc(#[from] IpcError),
-    /// The pipeline could not be built.
-    #[error(transparent)]
-    Pipeline(#[from] PipelineError),
-    /// A thread could not be started or died.
-    #[error("{0}")]
-    Thread(String),
-}
 
 /// genu's real-time knee-load daemon.
 ///
@@ -65,6 +51,18 @@ struct Args {
     /// Print the resolved configuration and exit.
     #[arg(long)]
     check_config: bool,
+    /// Write each leg's solve that fell back or failed to DIR as a JSON file that
+    /// `genu bench qp --replay` solves again (docs/cli.md).
+    #[arg(long, value_name = "DIR")]
+    dump_failing: Option<PathBuf>,
+    /// With --dump-failing: at most this many files in a run.
+    #[arg(
+        long,
+        value_name = "N",
+        default_value_t = 100,
+        requires = "dump_failing"
+    )]
+    dump_failing_max: u32,
 }
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
@@ -105,10 +103,7 @@ fn init_logging() {
 fn resolve(args: &Args) -> Result<(Config, MuscleModel), ConfigError> {
     let (mut cfg, text, origin) = match &args.config {
         Some(path) => {
-            let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
-                path: path.display().to_string(),
-                source,
-            })?;
+            let text = SourceError::read_to_string(path, CONFIG_FILE)?;
             let origin = path.display().to_string();
             (Config::from_toml(&text, &origin)?, text, origin)
         }
@@ -138,8 +133,15 @@ fn resolve(args: &Args) -> Result<(Config, MuscleModel), ConfigError> {
     Ok((cfg, model))
 }
 
-fn run(cfg: Config, model: MuscleModel) -> Result<(), ShellError> {
+fn run(cfg: Config, model: MuscleModel, args: &Args) -> Result<(), ShellError> {
     let counters = Arc::new(stats::SharedCounters::default());
+    let (dump_sender, dump_writer) = match &args.dump_failing {
+        Some(dir) => {
+            let (sender, writer) = dump::dump_queue(dir.clone(), args.dump_failing_max);
+            (Some(sender), Some(writer))
+        }
+        None => (None, None),
+    };
     let (latency_tx, latency_rx) = stats::latency_queue();
     let sessions = Arc::new(session::SessionSlot::default());
     let housekeeping = housekeeping::Housekeeping {
@@ -151,6 +153,7 @@ fn run(cfg: Config, model: MuscleModel) -> Result<(), ShellError> {
         config: cfg.clone(),
         model: model.clone(),
         sessions: Arc::clone(&sessions),
+        dumps: dump_writer,
         in_force: housekeeping::SubjectInForce::of(
             &cfg,
             0,
@@ -165,7 +168,8 @@ fn run(cfg: Config, model: MuscleModel) -> Result<(), ShellError> {
     // The hot loop runs on the main thread, which owns its !Send ports.
     let result = (|| {
         let hot =
-            hot_loop::HotLoop::open(&cfg, model, Arc::clone(&counters), latency_tx, sessions)?;
+            hot_loop::HotLoop::open(&cfg, model, Arc::clone(&counters), latency_tx, sessions)?
+                .with_dumps(dump_sender);
         realtime::apply(&cfg.realtime);
         let (grf_ms, kin_ms) = hot.filter_delays_ms();
         tracing::info!(
@@ -206,6 +210,6 @@ fn start(args: &Args) -> anyhow::Result<()> {
         println!("{cfg:#?}");
         return Ok(());
     }
-    run(cfg, model)?;
+    run(cfg, model, args)?;
     Ok(())
 }
