@@ -135,7 +135,7 @@ impl EmgConfig {
             names
                 .iter()
                 .find(|n| {
-                    crate::static_opt::emg_muscles(model, leg.into(), n)
+                    crate::muscles::muscles_named(model, leg.into(), n)
                         .next()
                         .is_none()
                 })
@@ -150,8 +150,8 @@ impl EmgConfig {
                 format!("must be 0–100, got {}", self.weight),
             ));
         }
-        if self.muscles.len() > crate::emg::MAX_EMG_CHANNELS {
-            let max = crate::emg::MAX_EMG_CHANNELS;
+        if self.muscles.len() > genu_schemas::MAX_EMG_CHANNELS {
+            let max = genu_schemas::MAX_EMG_CHANNELS;
             return Err(bad(
                 "emg.muscles",
                 format!("at most {max} channels, got {}", self.muscles.len()),

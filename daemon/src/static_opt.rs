@@ -26,7 +26,7 @@ use crate::contact::{ContactForces, ContactGeometry, split_point_contact};
 use crate::emg::{EmgActivations, MAX_EMG_CHANNELS};
 use crate::muscles::{
     IliotibialBand, KNEE, LegMuscles, MAX_MUSCLES_PER_LEG, Muscle, MuscleGroup, MuscleModel,
-    MuscleOutputs, QuadricepsLine, Scaling, SegmentLengths, route_iliotibial_band,
+    MuscleOutputs, QuadricepsLine, Scaling, SegmentLengths, muscles_named, route_iliotibial_band,
 };
 use crate::qp::clarabel::ClarabelQp;
 use crate::qp::{ActiveSetSolver, MAX_VARS, QpError, QpProblem, QpStatus, Start, WorkingSet};
@@ -214,25 +214,6 @@ struct EmgTracking {
     channel_of: [u8; MAX_MUSCLES_PER_LEG],
 }
 
-/// The muscles of `leg` that `name` means in `[emg.muscles]`: the muscle of that name
-/// without its `_r`/`_l` suffix, or every muscle of that group.
-pub fn emg_muscles<'a>(
-    model: &'a MuscleModel,
-    leg: Leg,
-    name: &'a str,
-) -> impl Iterator<Item = usize> + 'a {
-    let suffix = match leg {
-        Leg::Right => "_r",
-        Leg::Left => "_l",
-    };
-    model
-        .muscles(leg)
-        .iter()
-        .enumerate()
-        .filter(move |(_, m)| m.name.strip_suffix(suffix) == Some(name) || m.group.name() == name)
-        .map(|(i, _)| i)
-}
-
 impl EmgTracking {
     fn from_config(cfg: &Config, model: &MuscleModel) -> Option<EmgTracking> {
         let e = &cfg.emg;
@@ -241,7 +222,7 @@ impl EmgTracking {
         // Channels past what an `EmgSample` carries never have an estimate.
         for (k, names) in e.muscles.values().enumerate().take(MAX_EMG_CHANNELS) {
             for name in names {
-                for i in emg_muscles(model, leg, name) {
+                for i in muscles_named(model, leg, name) {
                     channel_of[i] = k as u8;
                 }
             }
@@ -1289,7 +1270,7 @@ mod tests {
 
     fn med_gas(so: &StaticOptimisation) -> usize {
         let model = so.model();
-        emg_muscles(model, Leg::Right, "med_gas").next().unwrap()
+        muscles_named(model, Leg::Right, "med_gas").next().unwrap()
     }
 
     #[test]

@@ -16,8 +16,8 @@
 use genu_daemon::config::Config;
 use genu_daemon::emg::{EmgProcessor, EmgSample, MAX_EMG_CHANNELS};
 use genu_daemon::muscles::MuscleModel;
+use genu_daemon::muscles::muscles_named;
 use genu_daemon::pipeline::{Pipeline, PipelineError};
-use genu_daemon::static_opt::emg_muscles;
 use genu_schemas::{KneeLoadFrame, Leg, flags};
 
 use crate::formats::stream::TrialSample;
@@ -144,7 +144,7 @@ fn channel_muscles(cfg: &Config, model: &MuscleModel, leg: Leg) -> Vec<Vec<usize
         .map(|names| {
             let mut all: Vec<usize> = names
                 .iter()
-                .flat_map(|n| emg_muscles(model, leg, n))
+                .flat_map(|n| muscles_named(model, leg, n))
                 .collect();
             all.sort_unstable();
             all.dedup();

@@ -597,6 +597,26 @@ impl MuscleModel {
     }
 }
 
+/// The muscles of `leg` that `name` means where a setting names muscles without their side
+/// (`[emg.muscles]`): the muscle of that name without its `_r`/`_l` suffix, or every muscle of
+/// that group. Indices into [`MuscleModel::muscles`].
+pub fn muscles_named<'a>(
+    model: &'a MuscleModel,
+    leg: Leg,
+    name: &'a str,
+) -> impl Iterator<Item = usize> + 'a {
+    let suffix = match leg {
+        Leg::Right => "_r",
+        Leg::Left => "_l",
+    };
+    model
+        .muscles(leg)
+        .iter()
+        .enumerate()
+        .filter(move |(_, m)| m.name.strip_suffix(suffix) == Some(name) || m.group.name() == name)
+        .map(|(i, _)| i)
+}
+
 /// Routes the upper gluteus maximus along the TFL's knee line for
 /// [`IliotibialBand::TflAndUpperGluteusMaximus`]: each such bundle's knee moment arm, axial
 /// cosine, frontal moment arm and offset become the TFL's at this state. A model without a
