@@ -121,16 +121,16 @@ pub fn calibrate_functional(
         remap(&static_markers.frames, &static_markers.labels, &all)
     };
     let Resolved::Cast(set) = resolve(raw, &all, walking_file)? else {
-        return Err(FileError::Parse {
-            origin: walking_file.to_string(),
-            message: format!(
+        return Err(FileError::parse(
+            walking_file,
+            format!(
                 "`trial.calibration = \"{}\"` needs a marker set of tracked clusters; {:?} is \
                  Plug-in Gait, which calibrates from its static trial: use calibration = \
                  \"static\"",
                 mode.name(),
                 raw.name
             ),
-        }
+        )
         .into());
     };
     // The walking trial as its own static trial (the manifest's default) is said so in the

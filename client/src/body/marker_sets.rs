@@ -157,7 +157,7 @@ impl SubjectMeasurements {
     /// The measurements in a subject file's (or a trial manifest's) `[subject]`, for `genu
     /// track --subject-settings`. The rest of the file is genud's to check.
     pub fn from_file(path: &Path) -> Result<SubjectMeasurements, MarkerSetError> {
-        let text = read_text(path)?;
+        let text = read_text(path, "subject file")?;
         SubjectMeasurements::from_toml(&text, &path.display().to_string())
     }
 
@@ -168,10 +168,8 @@ impl SubjectMeasurements {
             #[serde(default)]
             subject: SubjectMeasurements,
         }
-        let f: File = toml::from_str(text).map_err(|e| FileError::Parse {
-            origin: origin.to_string(),
-            message: toml_error_line(text, &e),
-        })?;
+        let f: File = toml::from_str(text)
+            .map_err(|e| FileError::parse(origin, toml_error_line(text, &e)))?;
         f.subject.check(origin)?;
         Ok(f.subject)
     }
@@ -179,11 +177,7 @@ impl SubjectMeasurements {
     /// Each given measurement within what a person measures (mm), else an error naming it.
     pub(crate) fn check(&self, origin: &str) -> Result<(), MarkerSetError> {
         let bad = |key: &str, message: String| -> MarkerSetError {
-            FileError::Parse {
-                origin: origin.to_string(),
-                message: format!("`subject.{key}`: {message}"),
-            }
-            .into()
+            FileError::parse(origin, format!("`subject.{key}`: {message}")).into()
         };
         let lengths = [
             ("leg_length_mm", self.leg_length_mm, 300.0, 1500.0),
@@ -436,10 +430,7 @@ pub const PRESETS: [(&str, &str); 4] = [
 ];
 
 fn parse_marker_set(text: &str, origin: &str) -> Result<RawMarkerSet, MarkerSetError> {
-    let parse_error = |e: toml::de::Error| FileError::Parse {
-        origin: origin.to_string(),
-        message: toml_error_line(text, &e),
-    };
+    let parse_error = |e: toml::de::Error| FileError::parse(origin, toml_error_line(text, &e));
     // The model decides which keys the rest of the file may have: read it first, then the
     // whole file strictly against that model's keys.
     #[derive(Deserialize)]
@@ -480,10 +471,7 @@ pub fn load_marker_set(name: &str, base: &Path) -> Result<RawMarkerSet, MarkerSe
         return parse_marker_set(text, &format!("marker set preset {name}"));
     }
     let path = base.join(name);
-    let text = std::fs::read_to_string(&path).map_err(|source| FileError::Read {
-        path: path.display().to_string(),
-        source,
-    })?;
+    let text = read_text(&path, "marker set")?;
     parse_marker_set(&text, &path.display().to_string())
 }
 

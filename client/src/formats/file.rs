@@ -1,40 +1,34 @@
 //! A file genu could not read, or whose text is malformed: the two ways every manifest,
-//! subject file and marker-set file can fail before its contents are judged, and a trial data
-//! file's own [`ReadError`]. The errors of each job wrap this one, so the variants are written
-//! once.
+//! subject file and marker-set file can fail before its contents are judged. They are the
+//! daemon's [`SourceError`], so a manifest says it as the configuration and the muscle model
+//! do, and a trial data file adds its own [`ReadError`]. The errors of each job wrap this one.
 
 use std::path::Path;
 
+use genu_daemon::source_error::SourceError;
+
 use crate::formats::trial::ReadError;
 
-/// Why a file's text could not be had, or parsed.
+/// Why a file's text could not be had, or parsed: the daemon's [`SourceError`] (the same two
+/// variants the configuration and the muscle model use), or a trial data file's [`ReadError`].
 #[derive(Debug, thiserror::Error)]
 pub enum FileError {
-    /// The file could not be read.
-    #[error("cannot read trial manifest {path}: {source}")]
-    Read {
-        /// The file.
-        path: String,
-        /// The OS error.
-        source: std::io::Error,
-    },
-    /// The file is malformed; toml's message names key and line.
-    #[error("{origin}: {message}")]
-    Parse {
-        /// The file.
-        origin: String,
-        /// What is wrong.
-        message: String,
-    },
+    /// The file could not be read, or its text is malformed (toml's message names key and line).
+    #[error(transparent)]
+    Source(#[from] SourceError),
     /// A trial data file could not be read.
     #[error(transparent)]
     Data(#[from] ReadError),
 }
 
-/// A manifest's, subject file's or marker set's text.
-pub fn read_text(path: &Path) -> Result<String, FileError> {
-    std::fs::read_to_string(path).map_err(|source| FileError::Read {
-        path: path.display().to_string(),
-        source,
-    })
+impl FileError {
+    /// `origin` (a file, or a preset's name) is malformed: `message` says where and how.
+    pub fn parse(origin: &str, message: String) -> FileError {
+        SourceError::parse(origin, message).into()
+    }
+}
+
+/// The text of `path`, a `what` ("trial manifest", "subject file", "marker set").
+pub fn read_text(path: &Path, what: &'static str) -> Result<String, FileError> {
+    Ok(SourceError::read_to_string(path, what)?)
 }

@@ -187,22 +187,16 @@ pub struct EmgSection {
 impl Manifest {
     /// Reads a manifest.
     pub fn from_file(path: &Path) -> Result<Manifest, RecordingError> {
-        let text = read_text(path)?;
+        let text = read_text(path, "trial manifest")?;
         Manifest::from_toml(&text, &path.display().to_string())
     }
 
     /// Parses a manifest.
     pub fn from_toml(text: &str, origin: &str) -> Result<Manifest, RecordingError> {
-        let m: Manifest = toml::from_str(text).map_err(|e| FileError::Parse {
-            origin: origin.to_string(),
-            message: toml_error_line(text, &e),
-        })?;
+        let m: Manifest = toml::from_str(text)
+            .map_err(|e| FileError::parse(origin, toml_error_line(text, &e)))?;
         let bad = |key: &str, message: String| -> RecordingError {
-            FileError::Parse {
-                origin: origin.to_string(),
-                message: format!("`{key}`: {message}"),
-            }
-            .into()
+            FileError::parse(origin, format!("`{key}`: {message}")).into()
         };
         if !(m.subject.mass_kg.is_finite() && (20.0..=300.0).contains(&m.subject.mass_kg)) {
             return Err(bad(

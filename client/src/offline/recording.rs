@@ -68,11 +68,10 @@ pub struct Recording {
 fn read_emg(path: &Path, section: &EmgSection) -> Result<EmgTrack, RecordingError> {
     let file = path.display().to_string();
     if !is_c3d(path) {
-        return Err(FileError::Parse {
-            origin: file,
-            message: "`[emg]` reads the marker file's analog channels, which only a C3D has"
-                .to_string(),
-        }
+        return Err(FileError::parse(
+            &file,
+            "`[emg]` reads the marker file's analog channels, which only a C3D has".to_string(),
+        )
         .into());
     }
     let c = trial::c3d::read_c3d(path)?;
@@ -80,14 +79,14 @@ fn read_emg(path: &Path, section: &EmgSection) -> Result<EmgTrack, RecordingErro
     for label in section.muscles.keys() {
         let channel = c.analog.iter().find(|a| &a.label == label).ok_or_else(|| {
             let has: Vec<&str> = c.analog.iter().map(|a| a.label.as_str()).collect();
-            FileError::Parse {
-                origin: file.clone(),
-                message: format!(
+            FileError::parse(
+                &file,
+                format!(
                     "`[emg.muscles]` names analog channel {label:?}, which the file lacks; it \
                      has: {}",
                     has.join(", ")
                 ),
-            }
+            )
         })?;
         signal_v.push(channel.samples.clone());
     }
