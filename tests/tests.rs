@@ -948,8 +948,9 @@ fn replay_failing(file: &std::path::Path) -> serde_json::Value {
 fn solves_that_fall_back_are_dumped_within_the_limit_and_replay() {
     let d = Domain::new("dump");
     let tmp = TempDir::new("dump");
-    // A budget of 1 ns: every solver is stopped at once, so every stance leg's solve is held
-    // (or failed, before the first good one).
+    // A budget of 1 ns: every solve that changes its working set more than once is stopped
+    // (the budget's CPU-time grace after the wall deadline is 1 ns too), and held (or failed,
+    // before the first good one).
     let config = tmp.path("genu.toml");
     std::fs::write(&config, "[solver]\nbudget_us = 0.001\n").unwrap();
     let dir = tmp.path("failing");

@@ -453,7 +453,8 @@ pub const NO_PHYSIOLOGY_FIX: &str = "\"thelen2003\" needs each muscle's Thelen 2
 #[serde(deny_unknown_fields, default)]
 pub struct SolverConfig {
     /// Per-frame budget from receive to publish, µs; a frame over it counts as a deadline
-    /// miss, and a solve still running at it stops and falls back. Default 100.
+    /// miss, and a solve still running at it gets as much again of the hot thread's own CPU
+    /// time (it may have been preempted), then stops and falls back. Default 100.
     pub budget_us: f64,
     /// Strength Rⱼ of each coordinate's reserve actuator, N·m per unit activation. Small, so
     /// reserves carry only what muscles cannot. Default 5.

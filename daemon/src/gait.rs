@@ -102,7 +102,15 @@ struct TraceSample {
     t_ns: u64,
     medial_n: f64,
     total_n: f64,
+    /// The frame (or, decimated, one of the frames it stands for) was solved by a fallback.
+    fallback: bool,
 }
+
+/// How near a step's peak a fallback frame puts the peak in doubt, ns. A held solve's medial
+/// force was measured against the unhurried one on the Vicon trial: within 20 ms of a peak it
+/// was up to 8 % off (`tests/trials`, `a_held_solve…`), so such a step is not scored; farther
+/// out a fallback frame moves no peak, and only its one frame's share of the impulse.
+pub const FALLBACK_PEAK_WINDOW_NS: u64 = 20_000_000;
 
 /// Samples kept per stance before decimation. At 2 kHz this holds a 1 s stance exactly;
 /// longer or faster stances are decimated by 2 (keeping each pair's larger value), which
@@ -124,6 +132,8 @@ pub struct StepAccumulator {
     pending_pair: Option<TraceSample>,
     quality: u32,
     frames: u32,
+    /// Frames whose solve fell back (`solver_fallback`), anywhere in the stance.
+    fallback_frames: u32,
     peak_kam_nm: f64,
     peak_kfm_nm: f64,
     impulse_ns: f64,
@@ -167,6 +177,7 @@ impl StepAccumulator {
             pending_pair: None,
             quality: 0,
             frames: 0,
+            fallback_frames: 0,
             peak_kam_nm: f64::NEG_INFINITY,
             peak_kfm_nm: f64::NEG_INFINITY,
             impulse_ns: 0.0,
@@ -190,6 +201,7 @@ impl StepAccumulator {
         self.pending_pair = None;
         self.quality = 0;
         self.frames = 0;
+        self.fallback_frames = 0;
         self.peak_kam_nm = f64::NEG_INFINITY;
         self.peak_kfm_nm = f64::NEG_INFINITY;
         self.impulse_ns = 0.0;
@@ -209,13 +221,17 @@ impl StepAccumulator {
     }
 
     /// Adds one stance frame. Frames flagged stale or without kinematics are left out of the
-    /// peaks and the impulse, and mark the step `step_had_stale`.
+    /// peaks and the impulse, and mark the step `step_had_stale`. A frame solved by a fallback
+    /// is counted; it marks the step `solver_fallback` only if it lies near a peak
+    /// ([`FALLBACK_PEAK_WINDOW_NS`]), which is known at toe-off.
     pub fn add(&mut self, s: StanceSample) {
         if !self.active {
             return;
         }
         self.t_last_frame_ns = s.t_ns;
-        self.quality |= s.quality & !flags::NOT_CARRIED_TO_STEPS;
+        let fallback = s.quality & flags::SOLVER_FALLBACK != 0;
+        self.fallback_frames += u32::from(fallback);
+        self.quality |= s.quality & !(flags::NOT_CARRIED_TO_STEPS | flags::SOLVER_FALLBACK);
         if s.quality & flags::EXCLUDE_FROM_PEAKS != 0 {
             self.quality |= flags::STEP_HAD_STALE;
             self.last = None;
@@ -228,6 +244,7 @@ impl StepAccumulator {
             t_ns: s.t_ns,
             medial_n: s.medial_n,
             total_n: s.total_n,
+            fallback,
         };
         if let Some(prev) = self.last {
             // Trapezoid rule over consecutive usable frames.
@@ -276,6 +293,39 @@ impl StepAccumulator {
         self.finish(self.t_last_frame_ns, flags::STEP_INTERRUPTED)
     }
 
+    /// The trace's samples with the largest medial force before and from `mid`, and the one
+    /// with the largest total force before it (the first-peak total).
+    fn peaks(&self, mid: u64) -> (TraceSample, TraceSample, TraceSample) {
+        let none = TraceSample {
+            t_ns: 0,
+            medial_n: f64::NEG_INFINITY,
+            total_n: f64::NEG_INFINITY,
+            fallback: false,
+        };
+        let (mut p1, mut p2, mut p1_total) = (none, none, none);
+        for s in &self.trace[..self.len] {
+            let best = if s.t_ns < mid { &mut p1 } else { &mut p2 };
+            if s.medial_n > best.medial_n {
+                *best = *s;
+            }
+            if s.t_ns < mid && s.total_n > p1_total.total_n {
+                p1_total = *s;
+            }
+        }
+        (p1, p2, p1_total)
+    }
+
+    /// True when a fallback frame lies within [`FALLBACK_PEAK_WINDOW_NS`] of one of `peaks_ns`.
+    fn fallback_near(&self, peaks_ns: &[u64]) -> bool {
+        self.fallback_frames > 0
+            && self.trace[..self.len].iter().any(|s| {
+                s.fallback
+                    && peaks_ns
+                        .iter()
+                        .any(|&p| s.t_ns.abs_diff(p) <= FALLBACK_PEAK_WINDOW_NS)
+            })
+    }
+
     fn finish(&mut self, t_ns: u64, step_quality: u32) -> Option<StepEvent> {
         if !self.active {
             return None;
@@ -289,25 +339,13 @@ impl StepAccumulator {
         }
         let duration = t_ns.saturating_sub(self.t_heel_strike_ns);
         let mid = self.t_heel_strike_ns + duration / 2;
-        let mut p1 = TraceSample {
-            t_ns: 0,
-            medial_n: f64::NEG_INFINITY,
-            total_n: f64::NEG_INFINITY,
-        };
-        let mut p2 = p1;
-        let mut p1_total_n = f64::NEG_INFINITY;
-        for s in &self.trace[..self.len] {
-            let best = if s.t_ns < mid { &mut p1 } else { &mut p2 };
-            if s.medial_n > best.medial_n {
-                *best = *s;
-            }
-            if s.t_ns < mid {
-                p1_total_n = p1_total_n.max(s.total_n);
-            }
-        }
+        let (p1, p2, p1_total) = self.peaks(mid);
         let mut quality = self.quality | step_quality;
         if duration < self.min_stance_ns {
             quality |= flags::STEP_SHORT;
+        }
+        if self.fallback_near(&[p1.t_ns, p2.t_ns, p1_total.t_ns]) {
+            quality |= flags::SOLVER_FALLBACK;
         }
         let finite_or_zero = |v: f64| if v.is_finite() { v } else { 0.0 };
         let event = StepEvent {
@@ -323,9 +361,9 @@ impl StepAccumulator {
             peak_kam_nm: finite_or_zero(self.peak_kam_nm),
             peak_kfm_nm: finite_or_zero(self.peak_kfm_nm),
             medial_impulse_ns: self.impulse_ns,
-            peak1_total_n: finite_or_zero(p1_total_n),
+            peak1_total_n: finite_or_zero(p1_total.total_n),
             frames: self.frames,
-            reserved: 0,
+            fallback_frames: self.fallback_frames,
             body_weight_n: self.body_weight_n,
         };
         self.step_index += 1;
@@ -334,10 +372,12 @@ impl StepAccumulator {
 }
 
 /// The pair's sample with the larger medial force (its time is the medial peak's), carrying
-/// the pair's larger total force, so decimation keeps both peaks' values exact.
+/// the pair's larger total force, so decimation keeps both peaks' values exact, and marked
+/// fallback if either frame was.
 fn larger(a: TraceSample, b: TraceSample) -> TraceSample {
     let mut kept = if b.medial_n > a.medial_n { b } else { a };
     kept.total_n = a.total_n.max(b.total_n);
+    kept.fallback = a.fallback || b.fallback;
     kept
 }
 
@@ -482,6 +522,73 @@ mod tests {
         }
         let s = acc.toe_off(100_000_000).unwrap();
         assert_eq!(s.quality, flags::RESERVES_USED);
+    }
+
+    /// A 600-ms double-hump stance at 1 kHz (peaks at 150 and 450 ms) whose frames in
+    /// `fallback_ms` were solved by a fallback.
+    fn stance_with_fallbacks(fallback_ms: &[u64]) -> StepEvent {
+        let mut acc = StepAccumulator::new(Leg::Right, 0, 700.0);
+        acc.heel_strike(0);
+        for ms in 0..600u64 {
+            let hump = |c: f64| 1000.0 * (-((ms as f64 - c) / 60.0).powi(2)).exp();
+            let medial_n = hump(150.0) + 0.9 * hump(450.0);
+            acc.add(StanceSample {
+                t_ns: ms * 1_000_000,
+                medial_n,
+                total_n: 1.5 * medial_n,
+                kam_nm: 0.0,
+                kfm_nm: 0.0,
+                quality: if fallback_ms.contains(&ms) {
+                    flags::SOLVER_FALLBACK
+                } else {
+                    0
+                },
+            });
+        }
+        acc.toe_off(600_000_000).unwrap()
+    }
+
+    #[test]
+    fn fallback_frames_away_from_the_peaks_leave_the_step_scored_and_counted() {
+        let s = stance_with_fallbacks(&[5, 300, 301, 590]);
+        assert_eq!(s.quality & flags::SOLVER_FALLBACK, 0);
+        assert_eq!(s.fallback_frames, 4);
+        assert_eq!(stance_with_fallbacks(&[]).fallback_frames, 0);
+    }
+
+    #[test]
+    fn a_fallback_frame_near_a_peak_marks_the_step() {
+        for ms in [150, 131, 169, 450, 470] {
+            let s = stance_with_fallbacks(&[ms]);
+            assert_ne!(s.quality & flags::SOLVER_FALLBACK, 0, "fallback at {ms} ms");
+            assert_eq!(s.fallback_frames, 1);
+        }
+        let s = stance_with_fallbacks(&[125, 175, 425, 475]);
+        assert_eq!(s.quality & flags::SOLVER_FALLBACK, 0, "just outside the windows");
+    }
+
+    #[test]
+    fn decimation_keeps_a_fallback_frame_near_a_peak() {
+        // 3000 frames at 5 kHz outgrow the trace: pairs are merged, and a merged sample
+        // stands for a fallback if either frame was one.
+        let mut acc = StepAccumulator::new(Leg::Right, 0, 700.0);
+        acc.heel_strike(0);
+        for i in 0..3000u64 {
+            let t_ns = i * 200_000;
+            let ms = t_ns as f64 * 1e-6;
+            let medial_n = 1000.0 * (-((ms - 150.0) / 60.0).powi(2)).exp();
+            acc.add(StanceSample {
+                t_ns,
+                medial_n,
+                total_n: medial_n,
+                kam_nm: 0.0,
+                kfm_nm: 0.0,
+                quality: if i == 751 { flags::SOLVER_FALLBACK } else { 0 },
+            });
+        }
+        let s = acc.toe_off(600_000_000).unwrap();
+        assert_ne!(s.quality & flags::STEP_DECIMATED, 0);
+        assert_ne!(s.quality & flags::SOLVER_FALLBACK, 0);
     }
 
     #[test]

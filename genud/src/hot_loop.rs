@@ -26,20 +26,58 @@ use crate::session::{SESSION_GAP, SessionSlot};
 use crate::stats::{self, LatencyProducer, SharedCounters};
 use genu_daemon::alloc_count;
 
-/// One frame's budget on the monotonic clock: the solvers stop at `deadline_ns`.
+/// One frame's budget. Once the wall clock passes `deadline_ns`, the solve still gets
+/// `budget_ns` of this thread's own CPU time before it must stop: on a busy PC the thread may
+/// have sat preempted for most of the wall budget, and stopping then would turn a frame that
+/// was merely late into a fallback, whose estimate the step cannot be scored on. A solve that
+/// truly runs long still stops, after at most twice the budget of work. The thread's CPU clock
+/// is a system call (about 1 µs on a VM, 40 times the wall clock's vDSO read), so it is read
+/// only on frames already late.
 struct Deadline {
     deadline_ns: u64,
+    budget_ns: u64,
+    /// This thread's CPU time when the wall budget was first seen spent.
+    cpu_at_deadline_ns: Option<u64>,
+}
+
+impl Deadline {
+    /// A budget of `budget_ns` from the wall-clock instant `t_ready_ns`.
+    fn starting(t_ready_ns: u64, budget_ns: u64) -> Deadline {
+        Deadline {
+            deadline_ns: t_ready_ns + budget_ns,
+            budget_ns,
+            cpu_at_deadline_ns: None,
+        }
+    }
 }
 
 impl FrameClock for Deadline {
     fn budget_spent(&mut self) -> bool {
-        monotonic_ns() > self.deadline_ns
+        if monotonic_ns() <= self.deadline_ns {
+            return false;
+        }
+        let cpu_ns = thread_cpu_ns();
+        let since = cpu_ns.saturating_sub(*self.cpu_at_deadline_ns.get_or_insert(cpu_ns));
+        since > self.budget_ns
     }
 
     fn now_ns(&mut self) -> u64 {
         monotonic_ns()
     }
 }
+
+/// CPU time this thread has run, ns (CLOCK_THREAD_CPUTIME_ID).
+fn thread_cpu_ns() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `ts` is a valid, writable timespec; the calling thread's CPU clock always
+    // exists on Linux.
+    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    (ts.tv_sec as u64) * 1_000_000_000 + ts.tv_nsec as u64
+}
+
 /// How often the loop looks up from its work: shutdown checks, counters.
 const TICK: Duration = Duration::from_millis(100);
 /// Frames processed before allocation counting starts: the first sends to each new
@@ -383,15 +421,9 @@ impl HotLoop {
             );
             // The solvers' budget starts once the inputs are in.
             t_ready = monotonic_ns();
-            let deadline = t_ready + budget_ns;
-            // The solvers poll this between working-set changes: a frame over budget
-            // falls back instead of running late.
-            pipeline.process_plates_within(
-                f,
-                &mut Deadline {
-                    deadline_ns: deadline,
-                },
-            )
+            // The solvers poll this between working-set changes: a solve over budget falls
+            // back instead of running on.
+            pipeline.process_plates_within(f, &mut Deadline::starting(t_ready, budget_ns))
         }) {
             Ok(Some(o)) => o,
             Ok(None) => {

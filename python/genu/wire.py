@@ -335,7 +335,7 @@ class KneeLoadFrame(_Wire):
 class StepEvent(_Wire):
     """A completed stance (``P/steps``), at toe-off."""
 
-    _type_name_ = "genu::StepEvent/v3"
+    _type_name_ = "genu::StepEvent/v4"
     _fields_ = [
         ("leg", ctypes.c_uint32),  # Leg
         ("quality", ctypes.c_uint32),
@@ -351,7 +351,7 @@ class StepEvent(_Wire):
         ("medial_impulse_ns", ctypes.c_double),  # N·s
         ("peak1_total_n", ctypes.c_double),
         ("frames", ctypes.c_uint32),
-        ("reserved", ctypes.c_uint32),
+        ("fallback_frames", ctypes.c_uint32),  # solver_fallback only if one is near a peak
         ("body_weight_n", ctypes.c_double),
     ]
 

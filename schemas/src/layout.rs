@@ -297,7 +297,7 @@ wire_types! {
     published StepEvent {
         leg, quality, step_index, t_heel_strike_ns, t_toe_off_ns, peak1_medial_n, t_peak1_ns,
         peak2_medial_n, t_peak2_ns, peak_kam_nm, peak_kfm_nm, medial_impulse_ns, peak1_total_n,
-        frames, reserved, body_weight_n,
+        frames, fallback_frames, body_weight_n,
     }
     published DaemonStatus {
         seq, uptime_ns, frames_in, frames_out, kinematics_in, steps_out, gaps, rejected, stale,

@@ -313,7 +313,7 @@ pub struct KneeLoadFrame {
 /// A completed stance, emitted at toe-off.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("genu::StepEvent/v3")]
+#[type_name("genu::StepEvent/v4")]
 pub struct StepEvent {
     /// [`Leg`] as u32: 0 right, 1 left.
     pub leg: u32,
@@ -343,8 +343,9 @@ pub struct StepEvent {
     pub peak1_total_n: f64,
     /// Frames in the stance that entered the peaks (not stale).
     pub frames: u32,
-    /// Reserved, zero.
-    pub reserved: u32,
+    /// Frames of the stance solved by a fallback (cold, Clarabel, held, failed). The step is
+    /// flagged [`flags::SOLVER_FALLBACK`] only when one lies near a peak.
+    pub fallback_frames: u32,
     /// The body weight the stance was computed for, N (the session's subject), so a step
     /// carries its own %BW whatever subject came before or after it.
     pub body_weight_n: f64,

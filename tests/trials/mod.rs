@@ -399,3 +399,105 @@ fn the_default_pose_conditioning_keeps_the_peaks_of_zero_lag_processing() {
     assert!(slow.peak1_medial.mean_pct > 1.5, "{slow:?}");
     assert!(slow.residual_rms_n > default.residual_rms_n, "{slow:?}");
 }
+
+/// A clock that says the budget is spent on the frames it is told to, and never otherwise.
+struct SpentOn(bool);
+
+impl genu_daemon::pipeline::FrameClock for SpentOn {
+    fn budget_spent(&mut self) -> bool {
+        self.0
+    }
+
+    fn now_ns(&mut self) -> u64 {
+        0
+    }
+}
+
+#[test]
+fn a_held_solve_stays_near_the_full_one_at_the_peaks() {
+    // How good the fallback's estimate is, and the step scoring built on it (docs/signals.md,
+    // "Step summaries"). Every 10th plate frame's budget is spent at once: its solve is held
+    // wherever it needed a working-set change, as a preempted or slow frame's is live. The
+    // held medial force is compared with the unhurried pipeline's on the same frame, and each
+    // hurried step with the unhurried one.
+    use genu_daemon::gait::FALLBACK_PEAK_WINDOW_NS;
+    use genu_daemon::pipeline::Pipeline;
+    use genu_schemas::flags;
+
+    let rec = Recording::load(&data("vicon-walking/trial.toml")).unwrap();
+    let mut cfg = Config::default();
+    rec.manifest.apply_to(&mut cfg);
+    let model = cfg.load_muscle_model("", "<defaults>", None).unwrap();
+    let mut full = Pipeline::with_model(&cfg, model.clone()).unwrap();
+    let mut hurried = Pipeline::with_model(&cfg, model).unwrap();
+    let (mut errors_pct, mut plate) = (Vec::new(), 0u64);
+    let (mut full_steps, mut hurried_steps) = (Vec::new(), Vec::new());
+    for s in rec.samples() {
+        match s {
+            TrialSample::Kinematics(k) => {
+                full.push_kinematics(&k);
+                hurried.push_kinematics(&k);
+            }
+            TrialSample::Plates(f) => {
+                let a = full.process_plates(&f);
+                let b = hurried.process_plates_within(&f, &mut SpentOn(plate % 10 == 0));
+                plate += 1;
+                full_steps.extend(a.steps.iter().flatten().copied());
+                hurried_steps.extend(b.steps.iter().flatten().copied());
+                for (la, lb) in a.frame.legs.iter().zip(&b.frame.legs) {
+                    if lb.solver.status == flags::SOLVER_HELD && la.medial_n > 100.0 {
+                        let pct = 100.0 * (lb.medial_n - la.medial_n) / la.medial_n;
+                        errors_pct.push((a.frame.t_source_ns, pct.abs()));
+                    }
+                }
+            }
+        }
+    }
+    let near_peak = |t: u64| {
+        full_steps.iter().any(|s| {
+            [s.t_peak1_ns, s.t_peak2_ns]
+                .iter()
+                .any(|&p| t.abs_diff(p) <= FALLBACK_PEAK_WINDOW_NS)
+        })
+    };
+    let mut all: Vec<f64> = errors_pct.iter().map(|e| e.1).collect();
+    all.sort_by(f64::total_cmp);
+    let at_peaks = errors_pct
+        .iter()
+        .filter(|e| near_peak(e.0))
+        .fold(0.0f64, |m, e| m.max(e.1));
+    eprintln!(
+        "held frames {}: medial vs the full solve p50 {:.2} %, p99 {:.2} %, max {:.1} %; \
+         within 20 ms of a peak max {at_peaks:.2} %",
+        all.len(),
+        all[all.len() / 2],
+        all[all.len() * 99 / 100],
+        all[all.len() - 1],
+    );
+    assert!(all.len() > 100, "{}", all.len());
+
+    // Each step: flagged when a fallback frame is near a peak, else scored with the
+    // unhurried step's peaks (to rounding: the warm starts after a held frame differ).
+    assert_eq!(full_steps.len(), hurried_steps.len());
+    let (mut scored, mut with_fallbacks) = (0, 0);
+    for (a, b) in full_steps.iter().zip(&hurried_steps) {
+        assert_eq!(a.quality & flags::SOLVER_FALLBACK, 0);
+        with_fallbacks += usize::from(b.fallback_frames > 0);
+        if b.quality & flags::SOLVER_FALLBACK == 0 {
+            scored += 1;
+            for (x, y) in [
+                (a.peak1_medial_n, b.peak1_medial_n),
+                (a.peak2_medial_n, b.peak2_medial_n),
+                (a.peak1_total_n, b.peak1_total_n),
+            ] {
+                assert!((x - y).abs() <= 1e-3 * x.abs(), "step {}: {x} vs {y}", a.step_index);
+            }
+        }
+    }
+    eprintln!(
+        "steps {}: {with_fallbacks} with held frames, {scored} scored (their peaks as unhurried)",
+        full_steps.len()
+    );
+    // Every step has held frames at this rate; those that keep them off the peaks are scored.
+    assert!(with_fallbacks == full_steps.len() && scored > 0);
+}

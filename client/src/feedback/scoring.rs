@@ -4,8 +4,8 @@
 //! Pure: it takes `StepEvent`s and returns what to show, so the terminal console, the
 //! browser screen, the plain log and the session report all read the same verdicts. Only
 //! clean steps enter a baseline or a score. A step that was never one contiguous stance
-//! (`step_interrupted`), too short, without a pose for part of it, or solved by a fallback
-//! is excluded and counted by reason.
+//! (`step_interrupted`), too short, without a pose for part of it, or with a peak a fallback
+//! solve put in doubt is excluded and counted by reason.
 //!
 //! Targets are signed changes against baseline, as therapists say them: −15 asks for a step
 //! 15 % below baseline, and a step is on target when its change reaches it (≤ −15 %). The
@@ -119,8 +119,8 @@ pub enum Exclusion {
     Short,
     /// Part of the stance had no current pose (stale kinematics, an invalid segment).
     Stale,
-    /// Some frame was solved by a fallback (cold, Clarabel, held, failed) rather than the
-    /// warm active set.
+    /// A frame near one of its peaks was solved by a fallback (cold, Clarabel, held, failed)
+    /// rather than the warm active set (genud's `solver_fallback` step bit).
     Fallback,
 }
 

@@ -16,7 +16,7 @@ use genu_schemas::{KneeLoadFrame, Leg, StepEvent};
 pub const FRAME_COLUMNS: &str = "t_s,leg,stance,medial_n,lateral_n,total_n,medial_ext_n,ml_ratio_n,constant_split_n,envelope_min_n,envelope_max_n,kam_nm,kfm_nm,flexion_deg,quality,seq";
 
 /// `steps.csv` columns (docs/cli.md).
-pub const STEP_COLUMNS: &str = "leg,step,t_heel_strike_s,t_toe_off_s,peak1_medial_n,t_peak1_s,peak2_medial_n,t_peak2_s,peak_kam_nm,peak_kfm_nm,medial_impulse_ns,peak1_total_n,quality,body_weight_n,peak1_medial_bw,peak2_medial_bw";
+pub const STEP_COLUMNS: &str = "leg,step,t_heel_strike_s,t_toe_off_s,peak1_medial_n,t_peak1_s,peak2_medial_n,t_peak2_s,peak_kam_nm,peak_kfm_nm,medial_impulse_ns,peak1_total_n,quality,body_weight_n,peak1_medial_bw,peak2_medial_bw,fallback_frames";
 
 /// Writes `# key: value` header lines. Readers skip lines starting with `#`.
 pub fn write_header(out: &mut impl Write, entries: &[(&str, String)]) -> io::Result<()> {
@@ -76,7 +76,7 @@ pub fn write_step(
     let bw = |n: f64| n / s.body_weight_n;
     writeln!(
         out,
-        "{leg},{},{:.6},{:.6},{:.3},{:.6},{:.3},{:.6},{:.4},{:.4},{:.4},{:.3},{},{:.2},{:.4},{:.4}",
+        "{leg},{},{:.6},{:.6},{:.3},{:.6},{:.3},{:.6},{:.4},{:.4},{:.4},{:.3},{},{:.2},{:.4},{:.4},{}",
         s.step_index,
         time_s(s.t_heel_strike_ns),
         time_s(s.t_toe_off_ns),
@@ -92,6 +92,7 @@ pub fn write_step(
         s.body_weight_n,
         bw(s.peak1_medial_n),
         bw(s.peak2_medial_n),
+        s.fallback_frames,
     )
 }
 

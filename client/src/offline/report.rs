@@ -196,7 +196,7 @@ mod tests {
             .to_string();
         assert!(e.contains("f.csv:2: 2 fields, the header has 16"), "{e}");
 
-        let bad_leg = format!("{STEP_COLUMNS}\nmiddle,1,0,1,1,0,1,0,1,1,1,1,0,700,0,0\n");
+        let bad_leg = format!("{STEP_COLUMNS}\nmiddle,1,0,1,1,0,1,0,1,1,1,1,0,700,0,0,0\n");
         let e = parse_steps(&bad_leg, "l.csv").unwrap_err().to_string();
         assert!(e.contains("l.csv:2: column 1 (`leg`)"), "{e}");
 
