@@ -50,3 +50,46 @@ fn ten_khz_to_eight_subscribers_loses_nothing_and_genud_memory_stays_flat() {
     // Every process of the run stopped cleanly.
     d.assert_clean();
 }
+
+#[test]
+fn a_screen_session_beside_a_cpu_hog_reports_every_step_and_leaves_nothing() {
+    // `genu bench load` end to end: genud, genu screen with a real headless Chromium, genu
+    // feedback and a synthetic walk, beside one busy thread. What is scored depends on the
+    // machine and is printed; every step and frame must be accounted for.
+    let d = util::Domain::new("bench-load");
+    let out = Command::new(util::release_bin("genu"))
+        .args(["bench", "load", "--hogs", "1", "--steps", "8"])
+        .args(["--json", "--prefix", &d.prefix])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "genu bench load failed: {stderr}");
+    let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    eprintln!("{r}");
+    let n = |k: &str| r[k].as_u64().unwrap_or_else(|| panic!("no {k} in {r}"));
+    assert!(n("steps") >= 8, "{r}");
+    let excluded: u64 = r["excluded"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| e[1].as_u64().unwrap())
+        .sum();
+    assert_eq!(n("scored") + excluded, n("steps"), "{r}");
+    assert!(n("steps_with_fallback_frames") <= n("steps"), "{r}");
+    assert_eq!(n("frames_received"), n("frames_sent"), "{r}");
+    assert!(r["p99_us"].as_f64().unwrap() > 0.0, "{r}");
+    assert_eq!(r["browser"], true);
+    d.assert_clean();
+    // The browser's processes are gone with its scratch profile.
+    let profile = std::env::temp_dir().join("genu-bench-load-browser-");
+    let left: Vec<_> = std::fs::read_dir(std::env::temp_dir())
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| {
+            e.path()
+                .to_string_lossy()
+                .starts_with(&*profile.to_string_lossy())
+        })
+        .collect();
+    assert!(left.is_empty(), "browser profiles left: {left:?}");
+}

@@ -65,6 +65,10 @@ pub enum BenchCommand {
     /// synthetic publisher at the rate, genud, and N subscribers (the first a recorder, the
     /// others displays).
     Ipc(BenchIpcArgs),
+    /// The patient-screen session on a busy PC: genud, genu screen with a headless Chromium,
+    /// genu feedback and a synthetic walk beside N CPU hogs; how many steps are scored, the
+    /// fallback frames, and the frames' latency.
+    Load(BenchLoadArgs),
     /// Feedback delay: how long after a force step and a pose step (injected in signal time
     /// through the pipeline) the published medial force makes half of its change, filters
     /// included.
@@ -124,6 +128,32 @@ pub struct BenchIpcArgs {
     /// publisher_max_late_us, genud counters (frames_in, frames_out, gaps, outliers,
     /// deadline_misses), genud's RSS (rss_start_kb, rss_warm_kb a fifth into the run,
     /// rss_end_kb, rss_max_kb) and per_subscriber (role, buffer, lost, received, latencies).
+    #[arg(long)]
+    pub json: bool,
+    /// Domain prefix (default: a private one per run, so it never disturbs a running genud).
+    #[arg(long, value_name = "P")]
+    pub prefix: Option<String>,
+}
+
+#[derive(Debug, Args)]
+pub struct BenchLoadArgs {
+    /// Busy threads beside the session, each keeping a CPU busy (0–64).
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    pub hogs: usize,
+    /// Stances the synthetic walk takes (both legs counted).
+    #[arg(long, value_name = "N", default_value_t = 40)]
+    pub steps: usize,
+    /// genud's configuration (e.g. a `[realtime]` table).
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Leave the browser out (no Chromium on this machine).
+    #[arg(long)]
+    pub no_browser: bool,
+    /// One JSON object on stdout. Keys: hogs, cpus, browser, steps, scored, excluded (reason,
+    /// count pairs), fallback_frames (summed over the steps), steps_with_fallback_frames,
+    /// frames_sent, frames_received, p50_us, p99_us, max_us (acquisition stamp → this
+    /// process's subscriber), daemon_p99_us (genud's receive → publish since it started),
+    /// deadline_misses, fallbacks.
     #[arg(long)]
     pub json: bool,
     /// Domain prefix (default: a private one per run, so it never disturbs a running genud).

@@ -27,6 +27,7 @@ fn main() -> ExitCode {
         cli::Command::Validate(a) => command::validate::run(a),
         cli::Command::Bench(cli::BenchCommand::Qp(a)) => command::bench::run(a),
         cli::Command::Bench(cli::BenchCommand::Ipc(a)) => command::bench_ipc::run(a),
+        cli::Command::Bench(cli::BenchCommand::Load(a)) => command::bench_load::run(a),
         cli::Command::Bench(cli::BenchCommand::Delay(a)) => command::bench_delay::run(a),
         cli::Command::Bench(cli::BenchCommand::IpcSubscriber(a)) => {
             command::bench_ipc::run_subscriber(a)

@@ -564,7 +564,11 @@ mod tests {
             assert_eq!(s.fallback_frames, 1);
         }
         let s = stance_with_fallbacks(&[125, 175, 425, 475]);
-        assert_eq!(s.quality & flags::SOLVER_FALLBACK, 0, "just outside the windows");
+        assert_eq!(
+            s.quality & flags::SOLVER_FALLBACK,
+            0,
+            "just outside the windows"
+        );
     }
 
     #[test]

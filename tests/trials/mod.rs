@@ -490,7 +490,11 @@ fn a_held_solve_stays_near_the_full_one_at_the_peaks() {
                 (a.peak2_medial_n, b.peak2_medial_n),
                 (a.peak1_total_n, b.peak1_total_n),
             ] {
-                assert!((x - y).abs() <= 1e-3 * x.abs(), "step {}: {x} vs {y}", a.step_index);
+                assert!(
+                    (x - y).abs() <= 1e-3 * x.abs(),
+                    "step {}: {x} vs {y}",
+                    a.step_index
+                );
             }
         }
     }

@@ -13,7 +13,7 @@
 
 use std::io::{BufRead, BufReader, Read, Write};
 use std::path::Path;
-use std::process::{Child, ChildStdout, Command, Stdio};
+use std::process::{ChildStdout, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
@@ -25,72 +25,8 @@ use genu_schemas::ports::{Inbox, IpcError, Session};
 use genu_schemas::services::Topic;
 use genu_schemas::{DaemonStatus, KneeLoadFrame};
 
+use super::bench_procs::{Spawned, last_status_of, parse_replay, rss_kb, start_genud};
 use crate::cli::{BenchIpcArgs, BenchIpcSubscriberArgs};
-
-/// A child process that is stopped (SIGTERM, then SIGKILL) if the bench ends early.
-struct Spawned {
-    name: &'static str,
-    child: Child,
-}
-
-impl Spawned {
-    fn start(name: &'static str, cmd: &mut Command) -> anyhow::Result<Spawned> {
-        let child = cmd
-            .stdin(Stdio::null())
-            .spawn()
-            .with_context(|| format!("cannot start {name}"))?;
-        Ok(Spawned { name, child })
-    }
-
-    fn pid(&self) -> i32 {
-        self.child.id() as i32
-    }
-
-    fn terminate(&self) {
-        // SAFETY: kill(2) on our own child, not yet reaped (Child::wait has not returned).
-        unsafe { libc::kill(self.pid(), libc::SIGTERM) };
-    }
-
-    /// Waits up to `timeout` for the exit; kills the child past it.
-    fn wait(&mut self, timeout: Duration) -> anyhow::Result<std::process::ExitStatus> {
-        let deadline = Instant::now() + timeout;
-        loop {
-            if let Some(status) = self.child.try_wait()? {
-                return Ok(status);
-            }
-            if Instant::now() >= deadline {
-                let _ = self.child.kill();
-                let _ = self.child.wait();
-                bail!("{} did not exit within {timeout:?}; killed", self.name);
-            }
-            std::thread::sleep(Duration::from_millis(20));
-        }
-    }
-}
-
-impl Drop for Spawned {
-    fn drop(&mut self) {
-        if matches!(self.child.try_wait(), Ok(None)) {
-            self.terminate();
-            let deadline = Instant::now() + Duration::from_secs(3);
-            while Instant::now() < deadline {
-                if !matches!(self.child.try_wait(), Ok(None)) {
-                    return;
-                }
-                std::thread::sleep(Duration::from_millis(20));
-            }
-            let _ = self.child.kill();
-            let _ = self.child.wait();
-        }
-    }
-}
-
-/// genud's resident set, kB, from /proc.
-fn rss_kb(pid: i32) -> Option<u64> {
-    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
-    let line = status.lines().find(|l| l.starts_with("VmRSS:"))?;
-    line.split_whitespace().nth(1)?.parse().ok()
-}
 
 /// The whole result, as `--json` prints it.
 #[derive(Debug, Serialize)]
@@ -196,7 +132,14 @@ pub fn run(args: BenchIpcArgs) -> anyhow::Result<()> {
         .inbox::<DaemonStatus>(4, 1)
         .context("cannot subscribe to status")?;
 
-    let mut genud = start_genud(&genud_bin, &prefix, &args, &session, &status)?;
+    let mut genud = start_genud(
+        &genud_bin,
+        &prefix,
+        args.wait.name(),
+        args.config.as_deref(),
+        &session,
+        &status,
+    )?;
     let subscribers = start_subscribers(&genu_bin, &prefix, &args)?;
     let rss_start_kb = rss_kb(genud.pid()).unwrap_or(0);
     let replay = start_replay(&genu_bin, &prefix, args.rate)?;
@@ -261,32 +204,6 @@ pub fn run(args: BenchIpcArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// genud on `prefix`, started and heard from (its first status).
-fn start_genud(
-    genud_bin: &Path,
-    prefix: &str,
-    args: &BenchIpcArgs,
-    session: &Session,
-    status: &Inbox<DaemonStatus>,
-) -> anyhow::Result<Spawned> {
-    let mut genud_cmd = Command::new(genud_bin);
-    genud_cmd.args(["--prefix", prefix, "--wait", args.wait.name()]);
-    if let Some(config) = &args.config {
-        genud_cmd.arg("--config").arg(config);
-    }
-    let genud = Spawned::start(
-        "genud",
-        genud_cmd.env("GENU_LOG", "error").stdout(Stdio::null()),
-    )?;
-    if status
-        .next_within(session, Duration::from_secs(20))?
-        .is_none()
-    {
-        bail!("genud sent no status within 20 s");
-    }
-    Ok(genud)
-}
-
 /// The subscriber processes: the first with a recorder's queue, the others a display's.
 fn start_subscribers(
     genu_bin: &Path,
@@ -315,21 +232,6 @@ fn stop_replay(mut replay: Spawned) -> anyhow::Result<(u64, f64)> {
         e.read_to_string(&mut replay_err)?;
     }
     parse_replay(&replay_err)
-}
-
-/// genud's newest status, waiting up to 1.5 s for one more.
-fn last_status_of(
-    session: &Session,
-    status: &Inbox<DaemonStatus>,
-) -> anyhow::Result<Option<DaemonStatus>> {
-    let mut last_status = None;
-    if let Some(s) = status.next_within(session, Duration::from_millis(1500))? {
-        last_status = Some(s);
-    }
-    while let Some(s) = status.try_next()? {
-        last_status = Some(s);
-    }
-    Ok(last_status)
 }
 
 /// `genu replay` of the synthetic gait at `rate` Hz, its stderr kept for its last line.
@@ -432,29 +334,6 @@ fn median(values: impl Iterator<Item = u64>) -> u64 {
     let mut v: Vec<u64> = values.collect();
     v.sort_unstable();
     v.get(v.len() / 2).copied().unwrap_or(0)
-}
-
-/// Frames sent and the largest lateness, ms, from replay's closing line ("replay: sent N
-/// plate frames and M kinematics frames (max lateness X ms)").
-fn parse_replay(stderr: &str) -> anyhow::Result<(u64, f64)> {
-    let line = stderr
-        .lines()
-        .rev()
-        .find(|l| l.starts_with("replay: sent "))
-        .with_context(|| format!("the publisher did not report what it sent: {stderr:?}"))?;
-    let sent = line
-        .trim_start_matches("replay: sent ")
-        .split_whitespace()
-        .next()
-        .and_then(|n| n.parse().ok())
-        .with_context(|| format!("no frame count in {line:?}"))?;
-    let late = line
-        .split("max lateness ")
-        .nth(1)
-        .and_then(|r| r.split_whitespace().next())
-        .and_then(|n| n.parse().ok())
-        .unwrap_or(f64::NAN);
-    Ok((sent, late))
 }
 
 fn print_table(out: &mut impl Write, r: &Report) -> std::io::Result<()> {

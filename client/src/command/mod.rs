@@ -4,6 +4,8 @@ pub mod analyze;
 pub mod bench;
 pub mod bench_delay;
 pub mod bench_ipc;
+pub mod bench_load;
+pub mod bench_procs;
 pub mod bench_replay;
 pub mod demo;
 pub mod displays;

@@ -306,6 +306,6 @@ mod tests {
             STEP_COLUMNS.split(',').count()
         );
         assert!(row.starts_with("left,3,0.000000,2.000000,"));
-        assert!(row.trim().ends_with(",700.00,2.0000,0.0000"), "{row}");
+        assert!(row.trim().ends_with(",700.00,2.0000,0.0000,0"), "{row}");
     }
 }

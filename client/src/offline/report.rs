@@ -95,7 +95,7 @@ mod tests {
                     peak
                 };
                 text.push_str(&format!(
-                    "{leg},{k},{t:.6},{:.6},{peak:.3},0,{:.3},0,40.0,20.0,300.0,{:.3},{quality},735.00,{:.4},0\n",
+                    "{leg},{k},{t:.6},{:.6},{peak:.3},0,{:.3},0,40.0,20.0,300.0,{:.3},{quality},735.00,{:.4},0,0\n",
                     t + 0.6,
                     0.9 * peak,
                     2.0 * peak,
@@ -174,7 +174,7 @@ mod tests {
     #[test]
     fn errors_name_the_file_line_and_column() {
         let mut text = steps_csv();
-        text.push_str("left,99,1.0,2.0,abc,0,1,0,1,1,1,1,0,700,0,0\n");
+        text.push_str("left,99,1.0,2.0,abc,0,1,0,1,1,1,1,0,700,0,0,0\n");
         let e = parse_steps(&text, "s.csv").unwrap_err().to_string();
         assert!(
             e.starts_with("s.csv:26: column 5 (`peak1_medial_n`)"),
@@ -194,13 +194,13 @@ mod tests {
         let e = parse_steps(&format!("{STEP_COLUMNS}\nright,1\n"), "f.csv")
             .unwrap_err()
             .to_string();
-        assert!(e.contains("f.csv:2: 2 fields, the header has 16"), "{e}");
+        assert!(e.contains("f.csv:2: 2 fields, the header has 17"), "{e}");
 
         let bad_leg = format!("{STEP_COLUMNS}\nmiddle,1,0,1,1,0,1,0,1,1,1,1,0,700,0,0,0\n");
         let e = parse_steps(&bad_leg, "l.csv").unwrap_err().to_string();
         assert!(e.contains("l.csv:2: column 1 (`leg`)"), "{e}");
 
-        let nan = format!("{STEP_COLUMNS}\nright,1,0,1,NaN,0,1,0,1,1,1,1,0,700,0,0\n");
+        let nan = format!("{STEP_COLUMNS}\nright,1,0,1,NaN,0,1,0,1,1,1,1,0,700,0,0,0\n");
         let e = parse_steps(&nan, "n.csv").unwrap_err().to_string();
         assert!(e.contains("not a finite number"), "{e}");
     }
