@@ -6,7 +6,7 @@
 //! when genud starts (or after a gap) is ignored until its next swing. Fixed-capacity storage:
 //! nothing here allocates after construction.
 
-use genu_schemas::{Leg, StepEvent, flags};
+use genu_schemas::{FirstPeakEvent, Leg, StepEvent, flags};
 
 /// Stance phase of a leg.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -112,6 +112,20 @@ struct TraceSample {
 /// out a fallback frame moves no peak, and only its one frame's share of the impulse.
 pub const FALLBACK_PEAK_WINDOW_NS: u64 = 20_000_000;
 
+/// The first peak is confirmed once the medial force has fallen this far below its highest
+/// value since heel strike: in walking the force falls from the first peak into the
+/// mid-stance valley, and rises past it again only in the second half (docs/signals.md).
+pub const FIRST_PEAK_DROP: f64 = 0.15;
+
+/// A peak is confirmed no sooner than this after heel strike, ns.
+pub const FIRST_PEAK_EARLIEST_NS: u64 = 80_000_000;
+
+/// Only a peak at a vertical force of at least this share of body weight is confirmed. The
+/// first peak of knee load comes with the weight-acceptance peak of the vertical force, above
+/// body weight in walking; the heel-strike transient before it (at 0.3–0.6 BW on subject01)
+/// can fall away by more than [`FIRST_PEAK_DROP`] before the load rises to the real peak.
+pub const FIRST_PEAK_MIN_GRF_BW: f64 = 0.8;
+
 /// Samples kept per stance before decimation. At 2 kHz this holds a 1 s stance exactly;
 /// longer or faster stances are decimated by 2 (keeping each pair's larger value), which
 /// keeps the peaks' values exact and their times to within the decimated period.
@@ -141,6 +155,15 @@ pub struct StepAccumulator {
     t_last_frame_ns: u64,
     /// The subject's body weight, N, stamped on every step.
     body_weight_n: f64,
+    /// The highest usable medial sample so far, while the first peak is unconfirmed, with
+    /// its vertical force, N.
+    first_peak: Option<(TraceSample, f64)>,
+    /// The highest total force so far, N.
+    total_so_far_n: f64,
+    /// The first peak is confirmed (and its event taken or pending).
+    first_peak_confirmed: bool,
+    /// A confirmed first peak not yet taken by [`StepAccumulator::take_first_peak`].
+    first_peak_event: Option<FirstPeakEvent>,
 }
 
 /// A frame's contribution to the stance summary.
@@ -156,6 +179,8 @@ pub struct StanceSample {
     pub kam_nm: f64,
     /// KFM, N·m.
     pub kfm_nm: f64,
+    /// The leg's vertical ground reaction force, N.
+    pub vertical_grf_n: f64,
     /// The frame's quality bits for this leg.
     pub quality: u32,
 }
@@ -183,6 +208,10 @@ impl StepAccumulator {
             impulse_ns: 0.0,
             last: None,
             t_last_frame_ns: 0,
+            first_peak: None,
+            total_so_far_n: f64::NEG_INFINITY,
+            first_peak_confirmed: false,
+            first_peak_event: None,
         }
     }
 
@@ -207,6 +236,10 @@ impl StepAccumulator {
         self.impulse_ns = 0.0;
         self.last = None;
         self.t_last_frame_ns = t_ns;
+        self.first_peak = None;
+        self.total_so_far_n = f64::NEG_INFINITY;
+        self.first_peak_confirmed = false;
+        self.first_peak_event = None;
     }
 
     /// Abandons the current stance without emitting it: its heel strike turned out not to be
@@ -253,6 +286,53 @@ impl StepAccumulator {
         }
         self.last = Some(sample);
         self.push_trace(sample);
+        self.watch_first_peak(sample, s.vertical_grf_n);
+    }
+
+    /// Follows the highest medial sample while the first peak is unconfirmed, and confirms
+    /// it once the force has fallen [`FIRST_PEAK_DROP`] below it, if it came with a vertical
+    /// force of [`FIRST_PEAK_MIN_GRF_BW`], at least [`FIRST_PEAK_EARLIEST_NS`] after heel
+    /// strike and [`FALLBACK_PEAK_WINDOW_NS`] after the peak (so the peak's fallback window is
+    /// complete).
+    fn watch_first_peak(&mut self, s: TraceSample, vertical_grf_n: f64) {
+        if self.first_peak_confirmed {
+            return;
+        }
+        self.total_so_far_n = self.total_so_far_n.max(s.total_n);
+        let (peak, peak_grf_n) = match self.first_peak {
+            Some((p, g)) if p.medial_n >= s.medial_n => (p, g),
+            _ => {
+                self.first_peak = Some((s, vertical_grf_n));
+                return;
+            }
+        };
+        let fallen = s.medial_n <= (1.0 - FIRST_PEAK_DROP) * peak.medial_n;
+        let late_enough = s.t_ns >= self.t_heel_strike_ns + FIRST_PEAK_EARLIEST_NS
+            && s.t_ns >= peak.t_ns + FALLBACK_PEAK_WINDOW_NS;
+        let loaded = peak_grf_n >= FIRST_PEAK_MIN_GRF_BW * self.body_weight_n;
+        if fallen && late_enough && loaded && peak.medial_n > 0.0 {
+            self.first_peak_confirmed = true;
+            let mut quality = self.quality;
+            if self.fallback_near(&[peak.t_ns]) {
+                quality |= flags::SOLVER_FALLBACK;
+            }
+            self.first_peak_event = Some(FirstPeakEvent {
+                leg: self.leg as u32,
+                quality,
+                step_index: self.step_index,
+                t_heel_strike_ns: self.t_heel_strike_ns,
+                t_peak1_ns: peak.t_ns,
+                t_confirmed_ns: s.t_ns,
+                peak1_medial_n: peak.medial_n,
+                peak1_total_n: self.total_so_far_n,
+                body_weight_n: self.body_weight_n,
+            });
+        }
+    }
+
+    /// The first peak confirmed since the last call, if any: at most one per stance.
+    pub fn take_first_peak(&mut self) -> Option<FirstPeakEvent> {
+        self.first_peak_event.take()
     }
 
     fn push_trace(&mut self, sample: TraceSample) {
@@ -438,6 +518,7 @@ mod tests {
                     total_n: f,
                     kam_nm: f * 0.04,
                     kfm_nm: 0.0,
+                    vertical_grf_n: 0.0,
                     quality: 0,
                 });
             }
@@ -491,6 +572,7 @@ mod tests {
                 total_n: 0.0,
                 kam_nm: 0.0,
                 kfm_nm: 0.0,
+                vertical_grf_n: 0.0,
                 quality: q,
             });
         }
@@ -517,6 +599,7 @@ mod tests {
                 total_n: 0.0,
                 kam_nm: 0.0,
                 kfm_nm: 0.0,
+                vertical_grf_n: 0.0,
                 quality: q,
             });
         }
@@ -538,6 +621,7 @@ mod tests {
                 total_n: 1.5 * medial_n,
                 kam_nm: 0.0,
                 kfm_nm: 0.0,
+                vertical_grf_n: 0.0,
                 quality: if fallback_ms.contains(&ms) {
                     flags::SOLVER_FALLBACK
                 } else {
@@ -587,12 +671,47 @@ mod tests {
                 total_n: medial_n,
                 kam_nm: 0.0,
                 kfm_nm: 0.0,
+                vertical_grf_n: 0.0,
                 quality: if i == 751 { flags::SOLVER_FALLBACK } else { 0 },
             });
         }
         let s = acc.toe_off(600_000_000).unwrap();
         assert_ne!(s.quality & flags::STEP_DECIMATED, 0);
         assert_ne!(s.quality & flags::SOLVER_FALLBACK, 0);
+    }
+
+    #[test]
+    fn the_first_peak_is_confirmed_while_the_foot_is_down_and_a_transient_is_not() {
+        // A heel-strike transient (300 N at 15 ms, vertical force 0.4 BW) falls away before
+        // the first peak (1000 N at 150 ms, 1.1 BW): only the peak is confirmed, once the force
+        // is 15 % below it, and the event carries the step index the StepEvent gets.
+        let mut acc = StepAccumulator::new(Leg::Right, 0, 700.0);
+        acc.heel_strike(0);
+        let mut events = Vec::new();
+        for ms in 0..600u64 {
+            let t = ms as f64;
+            let hump = |c: f64, w: f64| (-((t - c) / w).powi(2)).exp();
+            let medial_n = 300.0 * hump(15.0, 8.0) + 1000.0 * hump(150.0, 60.0);
+            let vertical_grf_n = 700.0 * (0.4 * hump(15.0, 8.0) + 1.1 * hump(150.0, 60.0));
+            acc.add(StanceSample {
+                t_ns: ms * 1_000_000,
+                medial_n,
+                total_n: 1.5 * medial_n,
+                kam_nm: 0.0,
+                kfm_nm: 0.0,
+                vertical_grf_n,
+                quality: 0,
+            });
+            events.extend(acc.take_first_peak().map(|e| (ms, e)));
+        }
+        let step = acc.toe_off(600_000_000).unwrap();
+        assert_eq!(events.len(), 1, "{events:?}");
+        let (ms, e) = events[0];
+        assert_eq!(e.t_peak1_ns, 150_000_000);
+        assert_eq!(e.peak1_medial_n, step.peak1_medial_n);
+        assert_eq!(e.step_index, step.step_index);
+        assert_eq!(e.t_confirmed_ns, ms * 1_000_000);
+        assert!((170..250).contains(&ms), "confirmed at {ms} ms");
     }
 
     #[test]
@@ -609,6 +728,7 @@ mod tests {
                 total_n: 0.0,
                 kam_nm: 0.0,
                 kfm_nm: 0.0,
+                vertical_grf_n: 0.0,
                 quality: 0,
             });
         }
@@ -639,6 +759,7 @@ mod tests {
                 total_n: 0.0,
                 kam_nm: 30.0,
                 kfm_nm: 10.0,
+                vertical_grf_n: 0.0,
                 quality: 0,
             });
         }

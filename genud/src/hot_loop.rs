@@ -18,7 +18,9 @@ use genu_daemon::muscles::MuscleModel;
 use genu_daemon::pipeline::{EmgFeed, FrameClock, Pipeline, PlateOutput};
 use genu_schemas::clock::monotonic_ns;
 use genu_schemas::ports::{Inbox, Outbox, Session};
-use genu_schemas::{EmgFrame, ForcePlateFrame, KinematicsFrame, KneeLoadFrame, StepEvent};
+use genu_schemas::{
+    EmgFrame, FirstPeakEvent, ForcePlateFrame, KinematicsFrame, KneeLoadFrame, StepEvent,
+};
 
 use crate::dump::DumpSender;
 use crate::error::ShellError;
@@ -113,6 +115,8 @@ pub struct HotLoop {
     emg_feed: EmgFeed,
     knee_load: Outbox<KneeLoadFrame>,
     steps: Outbox<StepEvent>,
+    /// Each stance's first peak, confirmed while the foot is down.
+    first_peaks: Outbox<FirstPeakEvent>,
     pipeline: Pipeline,
     counters: Arc<SharedCounters>,
     latency: LatencyProducer,
@@ -162,6 +166,7 @@ impl HotLoop {
             session.inbox::<EmgFrame>(genu_schemas::services::Topic::Emg.qos().max_buffer, 0)?;
         let knee_load = session.outbox::<KneeLoadFrame>()?;
         let steps = session.outbox::<StepEvent>()?;
+        let first_peaks = session.outbox::<FirstPeakEvent>()?;
         Ok(HotLoop {
             session,
             plates,
@@ -170,6 +175,7 @@ impl HotLoop {
             emg_feed: EmgFeed::new(),
             knee_load,
             steps,
+            first_peaks,
             pipeline: Pipeline::with_model(cfg, model)?,
             counters,
             latency,
@@ -446,7 +452,8 @@ impl HotLoop {
         })
     }
 
-    /// Publishes one processed frame and its steps, then records its latency and counters.
+    /// Publishes one processed frame, its first peaks and its steps, then records its latency
+    /// and counters.
     fn publish(&mut self, received: Received) {
         let Received {
             output,
@@ -471,6 +478,11 @@ impl HotLoop {
         // iceoryx2 sets up a subscriber that joined since the last notify inside this call:
         // its allocations are iceoryx2's, not the pipeline's.
         alloc_count::in_ipc_scope(|| self.knee_load.notify());
+        for peak in output.first_peaks.iter().flatten() {
+            if alloc_count::in_ipc_scope(|| self.first_peaks.send(*peak)).is_err() {
+                SharedCounters::bump(&self.counters.publish_errors);
+            }
+        }
         for step in output.steps.iter().flatten() {
             if alloc_count::in_ipc_scope(|| self.steps.send(*step)).is_ok() {
                 self.steps_out += 1;

@@ -29,6 +29,7 @@ from .errors import (
 from .ports import (
     DEFAULT_PREFIX,
     EMG,
+    FIRST_PEAKS,
     FORCE_PLATES,
     KINEMATICS,
     KNEE_LOAD,
@@ -48,6 +49,7 @@ from .ports import (
 from .wire import (
     DaemonStatus,
     EmgFrame,
+    FirstPeakEvent,
     ForcePlateFrame,
     KinematicsFrame,
     KneeLoadFrame,
@@ -77,6 +79,7 @@ __all__ = [
     "UnknownTopic",
     "DEFAULT_PREFIX",
     "EMG",
+    "FIRST_PEAKS",
     "FORCE_PLATES",
     "KINEMATICS",
     "KNEE_LOAD",
@@ -94,6 +97,7 @@ __all__ = [
     "topic",
     "DaemonStatus",
     "EmgFrame",
+    "FirstPeakEvent",
     "ForcePlateFrame",
     "KinematicsFrame",
     "KneeLoadFrame",

@@ -38,6 +38,7 @@ from .wire import (
     EVENT_NOTIFIER_DEAD,
     DaemonStatus,
     EmgFrame,
+    FirstPeakEvent,
     ForcePlateFrame,
     KinematicsFrame,
     KneeLoadFrame,
@@ -86,6 +87,7 @@ MARKER_LAYOUT = Topic("marker_layout", MarkerLayout, 4, 8, 4, 1)
 TRACK_CONTROL = Topic("track_control", TrackRequest, 4, 4, 4, 0)
 SUBJECT = Topic("subject", Subject, 4, 8, 4, 1)
 EMG = Topic("emg", EmgFrame, 4, 8, 256, 0)
+FIRST_PEAKS = Topic("first_peaks", FirstPeakEvent, 2, 12, 64, 0)
 
 #: Every genu service, in the Rust side's ``Topic::ALL`` order.
 TOPICS = (
@@ -99,6 +101,7 @@ TOPICS = (
     TRACK_CONTROL,
     SUBJECT,
     EMG,
+    FIRST_PEAKS,
 )
 
 TopicLike = Union[Topic, str, type]

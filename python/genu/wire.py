@@ -356,6 +356,24 @@ class StepEvent(_Wire):
     ]
 
 
+class FirstPeakEvent(_Wire):
+    """A stance's first medial peak (``P/first_peaks``), while the foot is still down; the
+    ``StepEvent`` with the same ``leg`` and ``step_index`` follows at toe-off."""
+
+    _type_name_ = "genu::FirstPeakEvent/v1"
+    _fields_ = [
+        ("leg", ctypes.c_uint32),  # Leg
+        ("quality", ctypes.c_uint32),
+        ("step_index", ctypes.c_uint64),
+        ("t_heel_strike_ns", ctypes.c_uint64),
+        ("t_peak1_ns", ctypes.c_uint64),
+        ("t_confirmed_ns", ctypes.c_uint64),
+        ("peak1_medial_n", ctypes.c_double),
+        ("peak1_total_n", ctypes.c_double),
+        ("body_weight_n", ctypes.c_double),
+    ]
+
+
 class DaemonStatus(_Wire):
     """genud's health (``P/status``), 1 Hz, history 1."""
 
@@ -671,6 +689,7 @@ WIRE_TYPES = (
     LegLoad,
     KneeLoadFrame,
     StepEvent,
+    FirstPeakEvent,
     DaemonStatus,
     MarkerFrame,
     MarkerLayout,

@@ -17,9 +17,9 @@ use iceoryx2::prelude::ZeroCopySend;
 
 use crate::services::{self, Topic, TopicPayload};
 use crate::{
-    AlternativeEstimates, DaemonStatus, EmgFrame, ForcePlateFrame, KinematicsFrame, KneeLoadFrame,
-    LegLoad, MarkerFrame, MarkerLayout, MuscleWeight, PlateReading, SegmentPose, SolverReport,
-    StepEvent, Subject, TrackRequest,
+    AlternativeEstimates, DaemonStatus, EmgFrame, FirstPeakEvent, ForcePlateFrame, KinematicsFrame,
+    KneeLoadFrame, LegLoad, MarkerFrame, MarkerLayout, MuscleWeight, PlateReading, SegmentPose,
+    SolverReport, StepEvent, Subject, TrackRequest,
 };
 
 /// What one element of a field is: a primitive (`f64`, `u64`, `u32`, `u8`, …) or another wire
@@ -298,6 +298,10 @@ wire_types! {
         leg, quality, step_index, t_heel_strike_ns, t_toe_off_ns, peak1_medial_n, t_peak1_ns,
         peak2_medial_n, t_peak2_ns, peak_kam_nm, peak_kfm_nm, medial_impulse_ns, peak1_total_n,
         frames, fallback_frames, body_weight_n,
+    }
+    published FirstPeakEvent {
+        leg, quality, step_index, t_heel_strike_ns, t_peak1_ns, t_confirmed_ns, peak1_medial_n,
+        peak1_total_n, body_weight_n,
     }
     published DaemonStatus {
         seq, uptime_ns, frames_in, frames_out, kinematics_in, steps_out, gaps, rejected, stale,

@@ -351,6 +351,34 @@ pub struct StepEvent {
     pub body_weight_n: f64,
 }
 
+/// A stance's first medial peak, published while the foot is still down: once the medial
+/// force has fallen far enough below its highest value since heel strike that the value
+/// stands as the step's first peak (docs/signals.md, "The first peak early"). The full
+/// [`StepEvent`] with the same `leg` and `step_index` follows at toe-off.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("genu::FirstPeakEvent/v1")]
+pub struct FirstPeakEvent {
+    /// [`Leg`] as u32: 0 right, 1 left.
+    pub leg: u32,
+    /// Quality bits of the stance so far, as a step's are formed ([`StepEvent::quality`]).
+    pub quality: u32,
+    /// The step index the stance's [`StepEvent`] will carry.
+    pub step_index: u64,
+    /// Heel-strike time, ns (plate clock).
+    pub t_heel_strike_ns: u64,
+    /// Time of the first medial peak, ns.
+    pub t_peak1_ns: u64,
+    /// The plate time of the frame that confirmed the peak, ns.
+    pub t_confirmed_ns: u64,
+    /// First peak of medial force, N.
+    pub peak1_medial_n: f64,
+    /// Highest total tibiofemoral contact force so far in the stance, N.
+    pub peak1_total_n: f64,
+    /// The body weight the stance is computed for, N.
+    pub body_weight_n: f64,
+}
+
 /// genud's health, published at 1 Hz.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
@@ -449,6 +477,7 @@ const _: () = {
     assert!(size_of::<LegLoad>() == 72 + 32 + 80 + 8 + 8 + 16);
     assert!(size_of::<KneeLoadFrame>() == 40 + 2 * size_of::<LegLoad>());
     assert!(size_of::<StepEvent>() == 112);
+    assert!(size_of::<FirstPeakEvent>() == 64);
     assert!(
         size_of::<DaemonStatus>() == 8 * 27 + 8 + 8 + 16 + 16 + 24 + subject::SUBJECT_NAME_BYTES
     );
@@ -458,6 +487,7 @@ const _: () = {
     assert!(align_of::<KinematicsFrame>() == 8);
     assert!(align_of::<KneeLoadFrame>() == 8);
     assert!(align_of::<StepEvent>() == 8);
+    assert!(align_of::<FirstPeakEvent>() == 8);
     assert!(align_of::<DaemonStatus>() == 8);
 };
 

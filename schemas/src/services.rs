@@ -14,8 +14,8 @@ use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 
 use crate::{
-    DaemonStatus, EmgFrame, ForcePlateFrame, KinematicsFrame, KneeLoadFrame, MarkerFrame,
-    MarkerLayout, StepEvent, Subject, TrackRequest,
+    DaemonStatus, EmgFrame, FirstPeakEvent, ForcePlateFrame, KinematicsFrame, KneeLoadFrame,
+    MarkerFrame, MarkerLayout, StepEvent, Subject, TrackRequest,
 };
 
 /// Default domain prefix.
@@ -49,6 +49,8 @@ pub enum Topic {
     Subject,
     /// `P/emg`: [`EmgFrame`], surface EMG, several samples to a frame (1–2 kHz samples).
     Emg,
+    /// `P/first_peaks`: [`FirstPeakEvent`], a stance's first peak while the foot is down.
+    FirstPeaks,
 }
 
 /// Queue limits of a service. On open, iceoryx2 treats these as minimum requirements, so
@@ -67,7 +69,7 @@ pub struct Qos {
 
 impl Topic {
     /// Every topic, for cleanup and listing.
-    pub const ALL: [Topic; 10] = [
+    pub const ALL: [Topic; 11] = [
         Topic::ForcePlates,
         Topic::Kinematics,
         Topic::KneeLoad,
@@ -78,6 +80,7 @@ impl Topic {
         Topic::TrackControl,
         Topic::Subject,
         Topic::Emg,
+        Topic::FirstPeaks,
     ];
 
     /// The service name under `prefix`, e.g. `genu/knee_load`.
@@ -93,6 +96,7 @@ impl Topic {
             Topic::TrackControl => "track_control",
             Topic::Subject => "subject",
             Topic::Emg => "emg",
+            Topic::FirstPeaks => "first_peaks",
         };
         format!("{prefix}/{leaf}")
     }
@@ -121,7 +125,7 @@ impl Topic {
                 max_buffer: 1024,
                 history: 0,
             },
-            Topic::Steps => Qos {
+            Topic::Steps | Topic::FirstPeaks => Qos {
                 max_publishers: 2,
                 max_subscribers: 12,
                 max_buffer: 64,
@@ -261,6 +265,9 @@ impl TopicPayload for KneeLoadFrame {
 }
 impl TopicPayload for StepEvent {
     const TOPIC: Topic = Topic::Steps;
+}
+impl TopicPayload for FirstPeakEvent {
+    const TOPIC: Topic = Topic::FirstPeaks;
 }
 impl TopicPayload for DaemonStatus {
     const TOPIC: Topic = Topic::Status;

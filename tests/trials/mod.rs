@@ -505,3 +505,70 @@ fn a_held_solve_stays_near_the_full_one_at_the_peaks() {
     // Every step has held frames at this rate; those that keep them off the peaks are scored.
     assert!(with_fallbacks == full_steps.len() && scored > 0);
 }
+
+#[test]
+fn the_first_peak_published_while_the_foot_is_down_is_the_steps_first_peak() {
+    // Each stance's early first peak (P/first_peaks) against its toe-off StepEvent, on every
+    // bundled trial: the same value on every clean step, and how long after the peak it came.
+    use genu_client::feedback::scoring::Exclusion;
+    use genu_daemon::pipeline::Pipeline;
+
+    let (mut clean, mut confirm_ms) = (0, Vec::new());
+    for trial in [
+        "opensim-subject01/trial.toml",
+        "vicon-walking/trial.toml",
+        "plug-in-gait/trial.toml",
+    ] {
+        let rec = Recording::load(&data(trial)).unwrap();
+        let mut cfg = Config::default();
+        rec.manifest.apply_to(&mut cfg);
+        let model = cfg.load_muscle_model("", "<defaults>", None).unwrap();
+        let mut pipeline = Pipeline::with_model(&cfg, model).unwrap();
+        let (mut early, mut steps) = (Vec::new(), Vec::new());
+        for s in rec.samples() {
+            match s {
+                TrialSample::Kinematics(k) => pipeline.push_kinematics(&k),
+                TrialSample::Plates(f) => {
+                    let out = pipeline.process_plates(&f);
+                    early.extend(out.first_peaks.iter().flatten().copied());
+                    steps.extend(out.steps.iter().flatten().copied());
+                }
+            }
+        }
+        for s in steps.iter().filter(|s| Exclusion::of(s.quality).is_none()) {
+            let e = early
+                .iter()
+                .find(|e| e.leg == s.leg && e.step_index == s.step_index)
+                .unwrap_or_else(|| panic!("{trial}: clean step {s:?} had no early first peak"));
+            eprintln!(
+                "{trial} leg {} step {}: early {:.1} N at {:.3} s (confirmed {:.0} ms later), \
+                 toe-off {:.1} N at {:.3} s; total {:.1} vs {:.1} N",
+                s.leg,
+                s.step_index,
+                e.peak1_medial_n,
+                e.t_peak1_ns as f64 * 1e-9,
+                (e.t_confirmed_ns - e.t_peak1_ns) as f64 * 1e-6,
+                s.peak1_medial_n,
+                s.t_peak1_ns as f64 * 1e-9,
+                e.peak1_total_n,
+                s.peak1_total_n,
+            );
+            assert_eq!(
+                e.peak1_medial_n, s.peak1_medial_n,
+                "{trial}: {e:?} vs {s:?}"
+            );
+            assert_eq!(e.t_peak1_ns, s.t_peak1_ns, "{trial}");
+            assert!(e.t_confirmed_ns < s.t_toe_off_ns, "{trial}");
+            clean += 1;
+            confirm_ms.push((e.t_confirmed_ns - e.t_peak1_ns) as f64 * 1e-6);
+        }
+    }
+    confirm_ms.sort_by(f64::total_cmp);
+    eprintln!(
+        "{clean} clean steps; peak → confirmed median {:.0} ms, max {:.0} ms",
+        confirm_ms[confirm_ms.len() / 2],
+        confirm_ms[confirm_ms.len() - 1]
+    );
+    assert!(clean >= 15, "{clean}");
+    assert!(confirm_ms[confirm_ms.len() - 1] < 150.0);
+}

@@ -31,6 +31,7 @@ impl Pipeline {
         PlateOutput {
             frame,
             steps: [None, None],
+            first_peaks: [None, None],
         }
     }
 

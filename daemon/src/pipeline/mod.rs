@@ -24,7 +24,8 @@ mod tests;
 mod velocity;
 
 use genu_schemas::{
-    ForcePlateFrame, KinematicsFrame, KneeLoadFrame, Leg, MAX_PLATES, StepEvent, flags,
+    FirstPeakEvent, ForcePlateFrame, KinematicsFrame, KneeLoadFrame, Leg, MAX_PLATES, StepEvent,
+    flags,
 };
 
 use crate::assign::PlateAssigner;
@@ -172,6 +173,9 @@ pub struct PlateOutput {
     pub frame: KneeLoadFrame,
     /// Steps completed at this frame, `[right, left]`.
     pub steps: [Option<StepEvent>; 2],
+    /// First peaks confirmed at this frame, `[right, left]`: each stance's, while the foot is
+    /// down.
+    pub first_peaks: [Option<FirstPeakEvent>; 2],
 }
 
 impl PlateOutput {
@@ -185,6 +189,7 @@ impl PlateOutput {
                 ..KneeLoadFrame::default()
             },
             steps: [None, None],
+            first_peaks: [None, None],
         }
     }
 }
@@ -497,6 +502,7 @@ impl Pipeline {
             any_stale |= stale;
             all_quality |= out.quality;
             output.steps[i] = output.steps[i].or(step);
+            output.first_peaks[i] = self.legs[i].steps.take_first_peak();
             output.frame.legs[i] = out;
         }
         output.frame.quality =

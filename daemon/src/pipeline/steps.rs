@@ -54,6 +54,7 @@ impl Pipeline {
                     total_n: out.total_n,
                     kam_nm: out.kam_nm,
                     kfm_nm: out.kfm_nm,
+                    vertical_grf_n: out.vertical_grf_n,
                     quality: *quality,
                 });
             }
