@@ -17,8 +17,9 @@ use std::time::Duration;
 use genu_schemas::ports::{Inbox, Outbox, Session};
 use genu_schemas::services::{Topic, TopicPayload};
 use genu_schemas::{
-    AlternativeEstimates, DaemonStatus, EmgFrame, ForcePlateFrame, KinematicsFrame, KneeLoadFrame,
-    Leg, LegLoad, MarkerFrame, MarkerLayout, SolverReport, StepEvent, Subject, TrackRequest,
+    AlternativeEstimates, DaemonStatus, EmgFrame, FirstPeakEvent, ForcePlateFrame, KinematicsFrame,
+    KneeLoadFrame, Leg, LegLoad, MarkerFrame, MarkerLayout, SolverReport, StepEvent, Subject,
+    TrackRequest,
 };
 
 use util::python::{python, repo};
@@ -285,6 +286,14 @@ fn rust_side(prefix: &str) -> RustSide {
                     && v.channel_count == 2
                     && v.channels_id == genu_schemas::emg::channels_id(&["EMG1", "EMG2"])
             },
+        ),
+        both(
+            &s,
+            FirstPeakEvent {
+                step_index: 111,
+                ..Default::default()
+            },
+            |v| v.step_index == 211,
         ),
     ];
     for topic in Topic::ALL {

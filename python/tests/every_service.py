@@ -31,6 +31,7 @@ TAGS = {
     "track_control": ("seq", 108),
     "subject": ("session_id", 109),
     "emg": ("seq", 110),
+    "first_peaks": ("step_index", 111),
 }
 EMG_LABELS = ["EMG1", "EMG2"]
 RUST_MARKER_NAMES = ["RASI", "LASI"]

@@ -132,14 +132,8 @@ pub fn run(args: BenchIpcArgs) -> anyhow::Result<()> {
         .inbox::<DaemonStatus>(4, 1)
         .context("cannot subscribe to status")?;
 
-    let mut genud = start_genud(
-        &genud_bin,
-        &prefix,
-        args.wait.name(),
-        args.config.as_deref(),
-        &session,
-        &status,
-    )?;
+    let (wait, config) = (args.wait.name(), args.config.as_deref());
+    let mut genud = start_genud(&genud_bin, &prefix, wait, config, &session, &status)?;
     let subscribers = start_subscribers(&genu_bin, &prefix, &args)?;
     let rss_start_kb = rss_kb(genud.pid()).unwrap_or(0);
     let replay = start_replay(&genu_bin, &prefix, args.rate)?;
