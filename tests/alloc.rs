@@ -1,8 +1,14 @@
 //! Proves the architecture invariant "the frame loop never allocates": a counting global
 //! allocator wraps the pipeline over a few thousand warm frames of synthetic walking and the
 //! count must be zero. Its own test binary, because a global allocator is process-wide.
+//! The last test asks a running genud the same question over publisher restarts and a
+//! subject change: its `hot_loop_allocations` must stay 0.
 
-#![allow(clippy::unwrap_used)]
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+mod util;
+
+use std::time::Duration;
 
 use genu_client::formats::stream::TrialSample;
 use genu_client::offline::synthetic::{SyntheticConfig, SyntheticGait};
@@ -207,4 +213,105 @@ fn muscle_lengths_and_strength_allocate_nothing() {
         allocations, 0,
         "lengths and strength allocated {allocations} times"
     );
+}
+
+/// Three restarts of the plate and pose streams (seq back to 0, a new time base), then a new
+/// session's pipeline taking over from the old one, as genud swaps one in for a new subject:
+/// none of it may allocate once the pipelines are built.
+#[test]
+fn restarts_and_a_subject_change_allocate_nothing() {
+    let samples: Vec<TrialSample> = SyntheticGait::new(SyntheticConfig {
+        steps: Some(4),
+        ..SyntheticConfig::default()
+    })
+    .collect();
+    let cfg = Config::default();
+    let mut pipeline = Pipeline::new(&cfg).unwrap();
+    let mut next = Pipeline::new(&cfg).unwrap();
+    // Each run starts its seqs afresh, as a restarted publisher does, on a clock that has
+    // moved on by `base_ns`.
+    let run = |pipeline: &mut Pipeline, base_ns: u64| {
+        for s in &samples {
+            match s {
+                TrialSample::Plates(f) => {
+                    let mut f = *f;
+                    f.t_ns += base_ns;
+                    std::hint::black_box(pipeline.process_plates(&f));
+                }
+                TrialSample::Kinematics(k) => {
+                    let mut k = *k;
+                    k.t_ns += base_ns;
+                    pipeline.push_kinematics(&k);
+                }
+            }
+        }
+    };
+    run(&mut pipeline, 0);
+    let before = alloc_count::genu_allocations();
+    alloc_count::count_this_thread();
+    for round in 1..=3u64 {
+        run(&mut pipeline, round * 60_000_000_000);
+    }
+    next.continue_from(&pipeline);
+    run(&mut next, 4 * 60_000_000_000);
+    alloc_count::stop_counting_this_thread();
+    let allocations = alloc_count::genu_allocations() - before;
+    let c = next.counters();
+    assert!(
+        c.discontinuities >= 6,
+        "three restarts of both streams: {c:?}"
+    );
+    assert_eq!(allocations, 0, "restarts allocated {allocations} times");
+}
+
+/// genud's own count on a live domain: `hot_loop_allocations` stays 0 over four synthetic
+/// replays (three publisher restarts after the warm-up) and a trial whose subject starts a
+/// new session. iceoryx2's connection to each new publisher is made apart from the frame
+/// path and counted in `ipc_allocations`.
+#[test]
+fn genud_allocates_nothing_over_publisher_restarts_and_a_subject_change() {
+    let d = util::Domain::new("allocrestart");
+    let genud = util::start_genud(&d, &[]);
+    let long = Duration::from_secs(120);
+    let mut counts = Vec::new();
+    let mut session = serde_json::Value::Null;
+    let trial = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/data/opensim-subject01/trial.toml"
+    );
+    for run in 0..5 {
+        let args: &[&str] = if run < 4 {
+            &["replay", "--synthetic", "--steps", "6", "--speed", "4"]
+        } else {
+            &["replay", trial, "--speed", "4"]
+        };
+        let out = d.genu_output(args, long);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let s = d.status();
+        counts.push((
+            s["hot_loop_allocations"]
+                .as_u64()
+                .expect("hot_loop_allocations"),
+            s["ipc_allocations"].as_u64().expect("ipc_allocations"),
+            s["frames_in"].as_u64().expect("frames_in"),
+        ));
+        session = s["subject_session_id"].clone();
+    }
+    eprintln!("(hot_loop_allocations, ipc_allocations, frames_in) after each run: {counts:?}");
+    // Counting starts after genud's 2000-frame warm-up, within the first run.
+    assert!(counts[0].2 > 2_000, "{counts:?}");
+    assert_ne!(
+        session, "0000000000000000",
+        "the trial's subject never took over"
+    );
+    assert!(
+        counts.iter().all(|c| c.0 == 0),
+        "genud's hot loop allocated: {counts:?}"
+    );
+    genud.stop();
+    d.assert_clean();
 }

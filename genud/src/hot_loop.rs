@@ -40,6 +40,15 @@ impl FrameClock for Deadline {
         monotonic_ns()
     }
 }
+/// Brings `inbox`'s publisher connections up to date, counted as iceoryx2's allocations: a
+/// publisher that restarted (or a new one) is connected here, before the receive whose
+/// closure runs the pipeline, so the frame path itself never pays for it.
+fn connect_publishers<T: genu_schemas::services::TopicPayload>(inbox: &Inbox<T>) {
+    if let Err(e) = alloc_count::in_ipc_scope(|| inbox.update_connections()) {
+        tracing::debug!(error = %e, "publisher connection failed");
+    }
+}
+
 /// How often the loop looks up from its work: shutdown checks, counters.
 const TICK: Duration = Duration::from_millis(100);
 /// Frames processed before allocation counting starts: the first sends to each new
@@ -184,6 +193,8 @@ impl HotLoop {
                 counting = true;
             }
         }
+        // Closing the ports frees iceoryx2's connections: shutdown, not the frame loop.
+        alloc_count::stop_counting_this_thread();
         self.counters.request_shutdown();
         tracing::info!(
             frames_in = self.pipeline.counters().frames_in,
@@ -240,7 +251,7 @@ impl HotLoop {
         let start = monotonic_ns();
         let tick_ns = TICK.as_nanos() as u64;
         loop {
-            if self.plates.has_samples() {
+            if alloc_count::in_ipc_scope(|| self.plates.has_samples()) {
                 return Event::Plates;
             }
             let elapsed = monotonic_ns() - start;
@@ -264,7 +275,7 @@ impl HotLoop {
         }
         // `wait` returns at once when frames are already queued, so a frame sent between the
         // last drain and now does not wait for the next notification.
-        match self.plates.wait(TICK) {
+        match alloc_count::in_ipc_scope(|| self.plates.wait(TICK)) {
             Ok(()) if !self.termination_requested() => Event::Plates,
             Ok(()) => Event::Shutdown,
             Err(e) => {
@@ -281,6 +292,7 @@ impl HotLoop {
     /// Pushes every queued kinematics frame into the pipeline's history.
     fn drain_kinematics(kinematics: &Inbox<KinematicsFrame>, pipeline: &mut Pipeline) {
         loop {
+            connect_publishers(kinematics);
             match kinematics.receive_with(|f| pipeline.push_kinematics(f)) {
                 Ok(Some(())) => {}
                 Ok(None) => break,
@@ -309,7 +321,8 @@ impl HotLoop {
                 return (true, true);
             }
             waited = true;
-            if kinematics.wait(Duration::from_nanos(until - now)).is_err() {
+            let wait = Duration::from_nanos(until - now);
+            if alloc_count::in_ipc_scope(|| kinematics.wait(wait)).is_err() {
                 // A signal: the hot loop's next look at the session handles it.
                 return (true, true);
             }
@@ -346,6 +359,7 @@ impl HotLoop {
         // before the next frame, and the frame uses the estimate it has
         // (`[emg] max_age_ms`).
         emg_feed.feed_until(pipeline, t_plate_ns, |slot| {
+            connect_publishers(emg);
             matches!(emg.receive_with(|e| *slot = *e), Ok(Some(())))
         });
         wait
@@ -371,6 +385,7 @@ impl HotLoop {
         let emg_feed = &mut self.emg_feed;
         let budget_ns = self.budget_ns;
         let pose_wait_ns = self.pose_wait_ns;
+        connect_publishers(&self.plates);
         let output = match self.plates.receive_with(|f| {
             t_received = monotonic_ns();
             wait = Self::take_inputs(

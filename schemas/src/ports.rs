@@ -17,6 +17,7 @@ use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 
 use crate::services::{self, EVENT_NEW_DATA, OpenError, TopicPayload};
@@ -235,6 +236,17 @@ impl<T: TopicPayload> Inbox<T> {
             Ok(None) => Ok(None),
             Err(e) => Err(port_error("receive", e)),
         }
+    }
+
+    /// Connects the publishers that appeared since the last call. iceoryx2 does this inside
+    /// every receive, mapping a new publisher's segments and allocating as it does; a caller
+    /// that counts its own allocations (genud's hot loop) calls it first, apart, so that a
+    /// publisher's restart is not charged to the frame it sends.
+    #[inline]
+    pub fn update_connections(&self) -> Result<(), IpcError> {
+        self.subscriber
+            .update_connections()
+            .map_err(|e| port_error("connect", e))
     }
 
     /// True when samples are queued.
