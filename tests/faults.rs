@@ -1606,3 +1606,64 @@ fn record_summary(stderr: &str) -> (u64, u64) {
         num("steps, ", " frames missing by seq"),
     )
 }
+
+// ---------------------------------------------------------------------------------------
+// 5. Stop signals
+// ---------------------------------------------------------------------------------------
+
+/// SIGTERM and then SIGCONT, as a service manager stops a unit, each try on a fresh genud:
+/// it must exit cleanly every time. iceoryx2's own handler keeps only the last signal, and
+/// SIGCONT overwrote the SIGTERM in 6 of 118 tries before genud read the signals itself.
+#[test]
+fn sigterm_then_sigcont_always_stops_genud() {
+    let _serial = serial();
+    let d = Domain::new("sigcont");
+    const TRIES: usize = 40;
+    let mut rng = XorShift(0x5eed_0000_c047_0001);
+    let mut still_running = 0;
+    let mut exit_ms = Vec::with_capacity(TRIES);
+    for _ in 0..TRIES {
+        let mut genud = start_genud(&d, &[]);
+        // At random moments of the hot loop's tick; every other try sends the two signals
+        // back to back (both are then pending at once, and SIGCONT is handled last), the
+        // others up to 100 µs apart.
+        std::thread::sleep(Duration::from_micros(rng.range(0, 100_000)));
+        let gap_us = if rng.next() % 2 == 0 {
+            0
+        } else {
+            rng.range(1, 100)
+        };
+        let sent = Instant::now();
+        genud.signal(libc::SIGTERM);
+        if gap_us > 0 {
+            std::thread::sleep(Duration::from_micros(gap_us));
+        }
+        genud.signal(libc::SIGCONT);
+        while genud.is_running() && sent.elapsed() < Duration::from_secs(3) {
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        if genud.is_running() {
+            still_running += 1;
+            genud.signal(libc::SIGKILL);
+            drop(genud);
+            continue;
+        }
+        exit_ms.push(sent.elapsed().as_secs_f64() * 1e3);
+        let out = genud.wait_output(Duration::from_secs(5));
+        assert!(
+            out.status.success(),
+            "genud exit {:?}: {}",
+            out.status,
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    exit_ms.sort_by(f64::total_cmp);
+    eprintln!(
+        "SIGTERM + SIGCONT: {} of {TRIES} stopped, exit after {:.0}–{:.0} ms",
+        TRIES - still_running,
+        exit_ms.first().unwrap_or(&0.0),
+        exit_ms.last().unwrap_or(&0.0)
+    );
+    assert_eq!(still_running, 0, "genud ignored SIGTERM + SIGCONT");
+    assert_no_shm_left(&d);
+}

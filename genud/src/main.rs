@@ -2,7 +2,8 @@
 //!
 //! Reads the configuration (every value has a default), opens the services, and runs two
 //! threads: the hot thread (ports + pipeline, see `hot_loop`) and the housekeeping thread
-//! (status, latency percentiles, dead-node cleanup). SIGINT/SIGTERM stop both cleanly.
+//! (status, latency percentiles, dead-node cleanup). SIGINT/SIGTERM stop both cleanly, whatever
+//! signal follows them (`signals`).
 
 mod dump;
 mod error;
@@ -10,6 +11,7 @@ mod hot_loop;
 mod housekeeping;
 mod realtime;
 mod session;
+mod signals;
 mod stats;
 mod warnings;
 
