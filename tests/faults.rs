@@ -1628,7 +1628,7 @@ fn sigterm_then_sigcont_always_stops_genud() {
         // back to back (both are then pending at once, and SIGCONT is handled last), the
         // others up to 100 µs apart.
         std::thread::sleep(Duration::from_micros(rng.range(0, 100_000)));
-        let gap_us = if rng.next() % 2 == 0 {
+        let gap_us = if rng.next().is_multiple_of(2) {
             0
         } else {
             rng.range(1, 100)
@@ -1666,4 +1666,202 @@ fn sigterm_then_sigcont_always_stops_genud() {
     );
     assert_eq!(still_running, 0, "genud ignored SIGTERM + SIGCONT");
     assert_no_shm_left(&d);
+}
+
+// ---------------------------------------------------------------------------------------
+// 6. Faults on the wire against the clean stream
+// ---------------------------------------------------------------------------------------
+
+/// A crafted fault on the wire: given a plate frame's slot (ms into the walk), change it or
+/// drop it (false); `Some` of the slots it sends unpaced, for a burst.
+struct WireFault {
+    name: &'static str,
+    change: fn(u64, &mut ForcePlateFrame) -> bool,
+    unpaced: Option<std::ops::Range<u64>>,
+}
+
+/// Plate frames of each wire run: three gait cycles.
+const WIRE_SLOTS: u64 = 3000;
+/// A restart 300 ms into the right stance of the second cycle.
+const RESTART_SLOT: u64 = 1300;
+
+#[rustfmt::skip]
+const WIRE_FAULTS: &[WireFault] = &[
+    // Two frames of every three lost for 400 ms, then the publisher restarts mid-stance.
+    WireFault { name: "lossy link, then a publisher restart", unpaced: None, change: |slot, f| {
+        if slot >= RESTART_SLOT { f.seq = slot - RESTART_SLOT; }
+        !(800..1200).contains(&slot) || slot % 3 == 0 } },
+    WireFault { name: "an unpaced burst of 1500 frames", unpaced: Some(1000..2500), change: |_, _| true },
+    WireFault { name: "a storm of 1-ms gaps (every other frame lost for 1 s)", unpaced: None,
+        change: |slot, _| !(500..1500).contains(&slot) || slot % 2 == 0 },
+    WireFault { name: "plate_count 0 mid-stance", unpaced: None, change: |slot, f| {
+        if slot == 1250 { f.plate_count = 0; }
+        true } },
+];
+
+/// Frame and step bits that say nothing about the input: a clean frame may carry them.
+const NOT_ABOUT_INPUT: u32 =
+    flags::NO_PLATE | flags::ENVELOPE_APPROXIMATE | flags::RESERVES_USED | flags::MUSCLE_RANGE;
+
+/// The walk, `fault` applied, into a fresh genud; what it published.
+fn wire_run(fault: Option<&WireFault>) -> util::craft::TapLog {
+    let d = Domain::new("wire");
+    let genud = start_genud(&d, &[]);
+    let tap = Tap::start(&d.prefix);
+    let crafter = Crafter::open(&d.prefix, "craft");
+    let walk = WalkInPlace::default();
+    let t0 = monotonic_ns();
+    let started = Instant::now();
+    for slot in 0..WIRE_SLOTS {
+        let t = t0 + slot * PLATE_PERIOD_NS;
+        let unpaced = fault
+            .and_then(|f| f.unpaced.clone())
+            .is_some_and(|r| r.contains(&slot));
+        if !unpaced && slot % 10 == 0 {
+            // Twice real time, as the bad-input table.
+            let due = Duration::from_secs_f64(slot as f64 * 1e-3 / SPEED);
+            std::thread::sleep(due.saturating_sub(started.elapsed()));
+        }
+        if slot.is_multiple_of(PLATES_PER_POSE) {
+            let mut k = walk.kinematics();
+            k.seq = POSE_SEQ_BASE + slot / PLATES_PER_POSE;
+            k.t_ns = t;
+            crafter.pose(k);
+        }
+        let mut p = walk.plates(t - t0);
+        p.seq = PLATE_SEQ_BASE + slot;
+        p.t_ns = t;
+        if fault.is_none_or(|f| (f.change)(slot, &mut p)) {
+            crafter.plate(p);
+        }
+    }
+    // Until genud's output stops growing.
+    let mut last = u64::MAX;
+    while tap.received() != last {
+        last = tap.received();
+        std::thread::sleep(Duration::from_millis(300));
+    }
+    let mut log = tap.finish();
+    drop(crafter);
+    genud.stop();
+    assert_no_shm_left(&d);
+    // Stream time, ns from the walk's start, in place of t_source_ns.
+    for f in log.frames.iter_mut() {
+        f.frame.t_source_ns -= t0;
+    }
+    for s in log.steps.iter_mut() {
+        s.t_heel_strike_ns -= t0;
+        s.t_toe_off_ns -= t0;
+    }
+    log
+}
+
+fn frame_is_clean(f: &genu_schemas::KneeLoadFrame) -> bool {
+    (f.quality | f.legs[0].quality | f.legs[1].quality) & !NOT_ABOUT_INPUT == 0
+}
+
+/// The largest difference between a clean frame of `faulted` and the clean stream's frame of
+/// the same instant (both legs' vertical GRF and medial force, N), and how many were compared.
+fn worst_clean_error(clean: &TapLog, faulted: &TapLog) -> (f64, usize) {
+    let reference: std::collections::HashMap<u64, &genu_schemas::KneeLoadFrame> = clean
+        .frames
+        .iter()
+        .filter(|t| frame_is_clean(&t.frame))
+        .map(|t| (t.frame.t_source_ns, &t.frame))
+        .collect();
+    let mut worst: f64 = 0.0;
+    let mut compared = 0;
+    for t in faulted.frames.iter().filter(|t| frame_is_clean(&t.frame)) {
+        let Some(c) = reference.get(&t.frame.t_source_ns) else {
+            continue;
+        };
+        compared += 1;
+        for (a, b) in t.frame.legs.iter().zip(&c.legs) {
+            worst = worst
+                .max((a.vertical_grf_n - b.vertical_grf_n).abs())
+                .max((a.medial_n - b.medial_n).abs());
+        }
+    }
+    (worst, compared)
+}
+
+/// The clean steps of `faulted` that the clean stream does not have (same leg, stance and
+/// first peak within 8 N).
+fn false_clean_steps(clean: &TapLog, faulted: &TapLog) -> Vec<String> {
+    let unclean = STEP_UNCLEAN | flags::FILTER_SETTLING | flags::SOLVER_FALLBACK;
+    faulted
+        .steps
+        .iter()
+        .filter(|s| s.quality & unclean == 0)
+        .filter(|s| {
+            !clean.steps.iter().any(|c| {
+                c.leg == s.leg
+                    && c.t_heel_strike_ns == s.t_heel_strike_ns
+                    && c.t_toe_off_ns == s.t_toe_off_ns
+                    && (c.peak1_medial_n - s.peak1_medial_n).abs() < 8.0
+            })
+        })
+        .map(|s| {
+            format!(
+                "leg {} {:.0}–{:.0} ms, peak1 {:.0} N, {}",
+                s.leg,
+                s.t_heel_strike_ns as f64 * 1e-6,
+                s.t_toe_off_ns as f64 * 1e-6,
+                s.peak1_medial_n,
+                flags::describe(s.quality)
+            )
+        })
+        .collect()
+}
+
+/// Each wire fault on a fresh genud against the clean walk on another: no frame or step
+/// published clean carries the fault's error. 8 N is 1 % of the walk's ~800 N loads, what a
+/// settled filter may still hold of a disturbance that size.
+#[test]
+fn faults_on_the_wire_never_give_a_clean_wrong_number() {
+    let _serial = serial();
+    let clean = wire_run(None);
+    let mut failures = Vec::new();
+    for fault in WIRE_FAULTS {
+        let log = wire_run(Some(fault));
+        let (worst, compared) = worst_clean_error(&clean, &log);
+        let false_steps = false_clean_steps(&clean, &log);
+        let flagged = log
+            .frames
+            .iter()
+            .filter(|t| !frame_is_clean(&t.frame))
+            .count();
+        eprintln!(
+            "{:<56} {} frames out, {flagged} flagged; {compared} clean compared, worst {worst:.2} N; {} steps, {} clean and false",
+            fault.name,
+            log.frames.len(),
+            log.steps.len(),
+            false_steps.len()
+        );
+        if worst >= 8.0 || compared < 1000 {
+            failures.push(format!(
+                "{}: worst {worst:.2} N over {compared} clean frames",
+                fault.name
+            ));
+        }
+        if !false_steps.is_empty() {
+            failures.push(format!("{}: {false_steps:?}", fault.name));
+        }
+        if fault.name.starts_with("plate_count") {
+            let stances = |l: &TapLog| -> Vec<(u32, u64, u64)> {
+                l.steps
+                    .iter()
+                    .map(|s| (s.leg, s.t_heel_strike_ns, s.t_toe_off_ns))
+                    .collect()
+            };
+            if stances(&log) != stances(&clean) {
+                failures.push(format!(
+                    "{}: the stances split: {:?}",
+                    fault.name,
+                    stances(&log)
+                ));
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
 }

@@ -397,6 +397,17 @@ impl PlatesConfig {
     pub fn cop_foot_max_m(&self) -> f64 {
         self.cop_foot_max_m.unwrap_or(0.6)
     }
+
+    /// How many plates the configuration knows of: the fixed mapping's entries, else the
+    /// surfaces, else every plate a frame can hold. A frame declaring more is flagged.
+    pub fn configured_count(&self) -> usize {
+        let count = match &self.mapping {
+            PlateMapping::Fixed(list) => list.len(),
+            PlateMapping::Auto if !self.surfaces.is_empty() => self.surfaces.len(),
+            PlateMapping::Auto => genu_schemas::MAX_PLATES,
+        };
+        count.min(genu_schemas::MAX_PLATES)
+    }
 }
 
 /// Plate-to-leg mapping.

@@ -4,9 +4,16 @@
 //! Owns filter design (bilinear transform with frequency pre-warping), the per-sample
 //! update, and the group delay the filter costs, which genud reports so nobody mistakes a
 //! filtered signal's timing. Assumes uniform sampling near the design rate; the rate
-//! estimate redesigns the filter when the real rate drifts more than 5 % from it.
+//! estimate, taken from the stream's time stamps per frame of seq (so lost frames are no
+//! change of rate), redesigns the filter when the real rate drifts more than 5 % from it. A
+//! redesign carries each channel's output over, and [`BiquadCoefficients::settling_samples`]
+//! says how long a disturbance of the filter's input history (a restart, a lost frame, a
+//! redesign) still shows in its output.
 
 use core::f64::consts::{PI, SQRT_2};
+
+/// What is left of a disturbance once a filter has settled, as a fraction of its size.
+pub const SETTLED_FRACTION: f64 = 0.01;
 
 /// The highest cutoff, as a fraction of the sample rate, that is designed as a filter; from
 /// here up the conditioning passes the signal unfiltered.
@@ -77,6 +84,50 @@ impl BiquadCoefficients {
         b: [1.0, 0.0, 0.0],
         a: [0.0, 0.0],
     };
+
+    /// Samples after which a disturbance of the state (a restart primed on one sample, a lost
+    /// input, a redesign) stays within [`SETTLED_FRACTION`] of its size: the response of a
+    /// filter primed at 1 to an input of 0, followed until the slowest pole's envelope is far
+    /// below the fraction. 0 for the identity; 35 samples for 30 Hz at 1 kHz.
+    pub fn settling_samples(&self) -> u32 {
+        let envelope = self.envelope_samples();
+        if envelope == 0 {
+            return 0;
+        }
+        let mut f = Biquad::default();
+        f.reset_to(self, 1.0);
+        let mut settled_from = 0;
+        // The envelope bounds the response but for the pair's phase factor: 3 times its
+        // length is far past the last excursion.
+        for n in 0..envelope.saturating_mul(3) {
+            if f.step(self, 0.0).abs() > SETTLED_FRACTION {
+                settled_from = n + 1;
+            }
+        }
+        settled_from
+    }
+
+    /// Samples until the slowest pole's envelope r^n falls to [`SETTLED_FRACTION`].
+    fn envelope_samples(&self) -> u32 {
+        let [a1, a2] = self.a;
+        let discriminant = a1 * a1 - 4.0 * a2;
+        // Poles of z² + a1·z + a2: a complex pair has radius √a2; real ones their larger |z|.
+        let radius = if discriminant < 0.0 {
+            a2.sqrt()
+        } else {
+            let root = discriminant.sqrt();
+            ((-a1 + root) / 2.0).abs().max(((-a1 - root) / 2.0).abs())
+        };
+        if radius <= 0.0 {
+            return 0;
+        }
+        if radius >= 1.0 {
+            // Not stable: never settles (no design here produces one). Bounded, so the
+            // caller's search ends.
+            return 1_000_000;
+        }
+        (SETTLED_FRACTION.ln() / radius.ln()).ceil() as u32
+    }
 
     /// |H| at `freq_hz` for `sample_rate_hz`.
     pub fn magnitude(&self, freq_hz: f64, sample_rate_hz: f64) -> f64 {
@@ -149,6 +200,8 @@ impl Complex {
 pub struct Biquad {
     s1: f64,
     s2: f64,
+    /// The last output, which a redesign carries over.
+    y: f64,
     primed: bool,
 }
 
@@ -163,6 +216,7 @@ impl Biquad {
         let y = c.b[0] * x + self.s1;
         self.s1 = c.b[1] * x - c.a[0] * y + self.s2;
         self.s2 = c.b[2] * x - c.a[1] * y;
+        self.y = y;
         y
     }
 
@@ -181,6 +235,7 @@ impl Biquad {
     pub fn reset_to(&mut self, c: &BiquadCoefficients, x: f64) {
         self.s2 = (c.b[2] - c.a[1]) * x;
         self.s1 = (c.b[1] - c.a[0]) * x + self.s2;
+        self.y = x;
         self.primed = true;
     }
 }
@@ -201,9 +256,20 @@ impl<const N: usize> FilterBank<N> {
         }
     }
 
-    /// Replaces the design, keeping the channels' state.
+    /// Replaces the design. Each primed channel restarts at steady state on its last output:
+    /// one design's state means nothing to another (the identity's is all zeros, so a
+    /// Butterworth taking it over started from 0 N mid-stance).
     pub fn set_coefficients(&mut self, coefficients: BiquadCoefficients) {
         self.coefficients = coefficients;
+        for ch in self.channels.iter_mut().filter(|ch| ch.primed) {
+            let y = ch.y;
+            ch.reset_to(&coefficients, y);
+        }
+    }
+
+    /// The design in use.
+    pub fn coefficients(&self) -> &BiquadCoefficients {
+        &self.coefficients
     }
 
     /// Filters all channels in place.
@@ -229,19 +295,22 @@ impl<const N: usize> FilterBank<N> {
 
 /// Estimates a stream's sample rate from its timestamps and says when a filter designed for
 /// an older estimate should be redesigned.
+///
+/// Each interval is divided by the frames of seq it spans, so frames lost on the way are no
+/// sample of a slower rate: before, an interval under 4 periods was taken whole, and a lossy
+/// link drove the estimate down and the filter towards pass-through.
 #[derive(Debug, Clone, Copy)]
 pub struct RateEstimate {
     fixed_hz: Option<f64>,
     mean_dt_s: f64,
-    last_t_ns: Option<u64>,
+    /// The last frame observed: (seq, t_ns).
+    last: Option<(u64, u64)>,
     samples: u32,
     designed_hz: f64,
 }
 
 /// Relative drift between the estimate and the current design that triggers a redesign.
 const REDESIGN_TOLERANCE: f64 = 0.05;
-/// Gaps longer than this many nominal periods are dropouts, not samples of the rate.
-const GAP_PERIODS: f64 = 4.0;
 
 impl RateEstimate {
     /// `configured_hz` > 0 fixes the rate; 0 estimates it, starting from `initial_hz`.
@@ -251,7 +320,7 @@ impl RateEstimate {
         RateEstimate {
             fixed_hz: fixed,
             mean_dt_s: 1.0 / start,
-            last_t_ns: None,
+            last: None,
             samples: 0,
             designed_hz: start,
         }
@@ -270,24 +339,23 @@ impl RateEstimate {
     /// Forgets the stream's history at a restart: the new course may run at another rate, and
     /// the step from the old course's last frame is no sample of either.
     pub fn restart(&mut self) {
-        self.last_t_ns = None;
+        self.last = None;
         self.samples = 0;
     }
 
-    /// Feeds one timestamp. Returns `Some(new_rate_hz)` when the filters should be
-    /// redesigned for it.
-    pub fn observe(&mut self, t_ns: u64) -> Option<f64> {
-        let last = self.last_t_ns.replace(t_ns);
+    /// Feeds one frame of the stream's course, its `seq` and time stamp. Returns
+    /// `Some(new_rate_hz)` when the filters should be redesigned for it.
+    pub fn observe(&mut self, seq: u64, t_ns: u64) -> Option<f64> {
+        let last = self.last.replace((seq, t_ns));
         if self.fixed_hz.is_some() {
             return None;
         }
         let dt_s = match last {
-            Some(prev) if t_ns > prev => (t_ns - prev) as f64 * 1e-9,
+            Some((prev_seq, prev_t)) if seq > prev_seq && t_ns > prev_t => {
+                (t_ns - prev_t) as f64 * 1e-9 / (seq - prev_seq) as f64
+            }
             _ => return None,
         };
-        if self.samples > 0 && dt_s > GAP_PERIODS * self.mean_dt_s {
-            return None;
-        }
         self.samples = self.samples.saturating_add(1);
         // Cumulative mean while warming up, then an EMA over ~64 samples to follow drift.
         let weight = 1.0 / f64::from(self.samples.min(64));
@@ -387,7 +455,7 @@ mod tests {
         let mut r = RateEstimate::new(0.0, 1000.0);
         let mut redesigned = None;
         for i in 0..200u64 {
-            if let Some(hz) = r.observe(i * 1_666_667) {
+            if let Some(hz) = r.observe(i, i * 1_666_667) {
                 redesigned = Some(hz);
             }
         }
@@ -395,6 +463,52 @@ mod tests {
         assert!((hz - 600.0).abs() < 5.0, "{hz}");
         assert!((r.estimate_hz() - 600.0).abs() < 1.0);
         let mut fixed = RateEstimate::new(1000.0, 1000.0);
-        assert!((0..100u64).all(|i| fixed.observe(i * 1_666_667).is_none()));
+        assert!((0..100u64).all(|i| fixed.observe(i, i * 1_666_667).is_none()));
+    }
+
+    #[test]
+    fn lost_frames_are_no_change_of_rate() {
+        // A lossy link: two frames of every three lost, then a storm of single losses.
+        let mut r = RateEstimate::new(0.0, 1000.0);
+        let seqs = (0..600u64)
+            .filter(|s| s % 3 == 0)
+            .chain((600..2000).step_by(2));
+        for seq in seqs {
+            assert_eq!(r.observe(seq, seq * 1_000_000), None, "seq {seq}");
+        }
+        assert!(
+            (r.estimate_hz() - 1000.0).abs() < 1e-6,
+            "{}",
+            r.estimate_hz()
+        );
+    }
+
+    #[test]
+    fn a_redesign_carries_the_output_over() {
+        // Pass-through first, as a filter pushed there would be, then the real design: the
+        // output stays where it was instead of starting from the identity's zero state.
+        let mut bank = FilterBank::<1>::new(BiquadCoefficients::IDENTITY);
+        for _ in 0..10 {
+            bank.step(&mut [596.0]);
+        }
+        bank.set_coefficients(BiquadCoefficients::butterworth_lowpass(30.0, 1000.0));
+        let mut v = [596.0];
+        bank.step(&mut v);
+        assert!((v[0] - 596.0).abs() < 1e-9, "{}", v[0]);
+    }
+
+    #[test]
+    fn settling_follows_the_slowest_pole() {
+        assert_eq!(BiquadCoefficients::IDENTITY.settling_samples(), 0);
+        let c = BiquadCoefficients::butterworth_lowpass(30.0, 1000.0);
+        let n = c.settling_samples() as usize;
+        assert_eq!(n, 35);
+        // A disturbance of the state (primed at 100 while the input is 0) is out of 1 % of
+        // its size until then, and within it ever after.
+        let mut f = Biquad::default();
+        f.reset_to(&c, 100.0);
+        let errors: Vec<f64> = (0..400).map(|_| f.step(&c, 0.0)).collect();
+        assert!(errors[n - 1].abs() > 1.0, "{errors:?}");
+        assert!(errors[n..].iter().all(|e| e.abs() <= 1.0), "{errors:?}");
     }
 }

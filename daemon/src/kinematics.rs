@@ -143,6 +143,13 @@ impl KinematicsHistory {
         (1e9 / self.rate.estimate_hz()) as u64
     }
 
+    /// How long a disturbance of the pose filters (a restart, lost poses) shows in their
+    /// output, ns.
+    pub fn settling_ns(&self) -> u64 {
+        let samples = self.filter.coefficients().settling_samples();
+        (f64::from(samples) * 1e9 / self.rate.designed_hz()) as u64
+    }
+
     /// Group delay of the pose filter at low frequency, s.
     pub fn filter_delay_s(&self) -> f64 {
         BiquadCoefficients::lowpass_or_identity(self.cutoff_hz, self.rate.designed_hz())
@@ -164,7 +171,7 @@ impl KinematicsHistory {
         if check.restarts() {
             self.restart();
         }
-        if let Some(hz) = self.rate.observe(frame.t_ns) {
+        if let Some(hz) = self.rate.observe(frame.seq, frame.t_ns) {
             self.filter
                 .set_coefficients(BiquadCoefficients::lowpass_or_identity(self.cutoff_hz, hz));
         }

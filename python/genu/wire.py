@@ -85,6 +85,7 @@ QUALITY_BITS = {
     "pose_implausible": 1 << 22,
     "plate_unassigned": 1 << 23,
     "emg_missing": 1 << 24,
+    "filter_settling": 1 << 25,
 }
 
 

@@ -111,6 +111,15 @@ pub const SOLVER_FAILED: u32 = 5;
 /// estimate: the frame was solved without EMG (plain static optimisation).
 pub const EMG_MISSING: u32 = 1 << 24;
 
+/// The GRF or pose filters are within their settling time after a disturbance of their input:
+/// a restart of the stream (the filters start primed on its first sample), frames lost or
+/// rejected (a sample missing), a reading replaced (zero load, held COP), a redesign for a
+/// new rate. Until the disturbance has decayed below 1 % the output is not what a continuous
+/// stream gives (35 ms for the GRF filter at 30 Hz and 1 kHz, 80 ms for the pose filter at
+/// 35 Hz and 100 Hz). Carried into the step, so a step that began or ran through one is never
+/// clean.
+pub const FILTER_SETTLING: u32 = 1 << 25;
+
 /// Every frame-quality bit with its name, for logs, CSV readers and `--help` texts.
 pub const QUALITY_NAMES: &[(u32, &str)] = &[
     (NO_MUSCLES, "no_muscles"),
@@ -138,6 +147,7 @@ pub const QUALITY_NAMES: &[(u32, &str)] = &[
     (POSE_IMPLAUSIBLE, "pose_implausible"),
     (PLATE_UNASSIGNED, "plate_unassigned"),
     (EMG_MISSING, "emg_missing"),
+    (FILTER_SETTLING, "filter_settling"),
 ];
 
 /// The names of the bits set in `quality`, joined with `|`; `clean` for 0.

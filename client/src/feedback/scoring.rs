@@ -113,7 +113,9 @@ impl Metric {
 /// Why a step was not scored, in the order they are checked.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Exclusion {
-    /// A discontinuity ended the stance: it was never one whole stance.
+    /// A discontinuity ended the stance (it was never one whole stance), or the filters were
+    /// still settling from one during it (`filter_settling`): part of its numbers are not
+    /// what a continuous stream gives.
     Interrupted,
     /// Shorter than `min_stance_ms`: likely a blip, not a step.
     Short,
@@ -139,7 +141,7 @@ impl Exclusion {
             | flags::STALE_KINEMATICS
             | flags::NO_KINEMATICS
             | flags::SEGMENT_INVALID;
-        if quality & flags::STEP_INTERRUPTED != 0 {
+        if quality & (flags::STEP_INTERRUPTED | flags::FILTER_SETTLING) != 0 {
             Some(Exclusion::Interrupted)
         } else if quality & flags::STEP_SHORT != 0 {
             Some(Exclusion::Short)

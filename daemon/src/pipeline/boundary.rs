@@ -8,18 +8,44 @@
 
 use genu_schemas::{ForcePlateFrame, StepEvent, flags};
 
+use crate::course::CourseCheck;
+
 use super::{FaultCounts, Pipeline, PlateOutput};
 
 impl Pipeline {
-    /// The output for a plate frame off its stream's course: the last state, under this
-    /// frame's seq and time, flagged with `quality`. Nothing of the frame enters any state.
-    pub(super) fn republish_rejected(
+    /// The output for a plate frame that is not processed: off its stream's course, or
+    /// declaring no plate.
+    pub(super) fn republish_unprocessed(
         &mut self,
         input: &ForcePlateFrame,
-        quality: u32,
+        check: &CourseCheck,
     ) -> PlateOutput {
-        self.counters.rejected += 1;
+        if check.accepted() {
+            self.republish_empty(input, check.quality)
+        } else {
+            self.republish_rejected(input, check.quality)
+        }
+    }
+
+    /// The output for a plate frame off its stream's course: the last state, under this
+    /// frame's seq and time, flagged with `quality`. Nothing of the frame enters any state.
+    fn republish_rejected(&mut self, input: &ForcePlateFrame, quality: u32) -> PlateOutput {
         self.counters.outliers += 1;
+        self.republish_last(input, quality)
+    }
+
+    /// The output for a plate frame on course that declares no plate (`plate_count` 0):
+    /// nothing to compute, so the last state is republished under its seq, flagged
+    /// `plate_flagged` and counted rejected. Taking it as zero load would end the stance it
+    /// falls in, and split it into two steps. The sample it lacks is one the GRF filters
+    /// miss, so the frames after it are flagged while they settle.
+    fn republish_empty(&mut self, input: &ForcePlateFrame, quality: u32) -> PlateOutput {
+        self.republish_last(input, quality | flags::PLATE_FLAGGED)
+    }
+
+    /// The last state under `input`'s seq and time, flagged with `quality`, counted rejected.
+    fn republish_last(&mut self, input: &ForcePlateFrame, quality: u32) -> PlateOutput {
+        self.counters.rejected += 1;
         FaultCounts::count(&mut self.faults.plate, &mut self.faults.revision, quality);
         let mut frame = self.last_output;
         frame.seq = input.seq;

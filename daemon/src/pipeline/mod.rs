@@ -219,6 +219,11 @@ pub struct Pipeline {
     grf_cutoff_hz: f64,
     plate_rate: RateEstimate,
     plates: [PlateConditioner; MAX_PLATES],
+    /// `[plates]`' plate count: a frame declaring more is flagged, its extra plates ignored.
+    configured_plates: usize,
+    /// When the plate and pose filters have settled from their last disturbance (frame
+    /// time, ns), and the seq of the last plate frame the GRF filters took.
+    settling: plates::Settling,
     plate_course: StreamCourse,
     kinematics: KinematicsHistory,
     /// Set when the kinematics stream restarted since the last plate frame.
@@ -298,6 +303,8 @@ impl Pipeline {
             grf_cutoff_hz: s.grf_cutoff_hz,
             plate_rate,
             plates: [PlateConditioner::new(coefficients); MAX_PLATES],
+            configured_plates: cfg.plates.configured_count(),
+            settling: plates::Settling::new(&coefficients, plate_rate.designed_hz()),
             plate_course: StreamCourse::new(course),
             kinematics: KinematicsHistory::new(
                 s.kinematics_cutoff_hz,
@@ -411,6 +418,12 @@ impl Pipeline {
             self.kinematics_restarted = true;
             self.counters.discontinuities += 1;
         }
+        if r.restarted || r.lost > 0 {
+            // The pose filters start primed, or skip the lost poses: not yet what a
+            // continuous stream would give.
+            self.settling
+                .disturb_kinematics(frame.t_ns, self.kinematics.settling_ns());
+        }
         FaultCounts::count(
             &mut self.faults.kinematics,
             &mut self.faults.revision,
@@ -454,20 +467,19 @@ impl Pipeline {
         let check = self.plate_course.check(input.seq, input.t_ns);
         // Saturating: a coherent gap may be as long as the seq and clock ranges allow.
         self.counters.gaps = self.counters.gaps.saturating_add(check.lost());
-        if !check.accepted() {
-            return self.republish_rejected(input, check.quality);
+        if !check.accepted() || input.plate_count == 0 {
+            return self.republish_unprocessed(input, &check);
         }
         let mut output = PlateOutput::of(input);
         let mut frame_quality =
             check.quality | self.cross_boundaries(check.restarts(), &mut output.steps);
         self.last_static_inputs = [None, None];
-        self.observe_plate_rate(input.t_ns);
 
         let (aligned, kinematics_quality) = self.align_kinematics(input.t_ns);
         let leg_poses = Leg::BOTH.map(|leg| aligned.as_ref().and_then(|a| a.sample.leg_poses(leg)));
         let feet_xy = Leg::BOTH.map(|leg| aligned.as_ref().and_then(|a| a.sample.foot_xy(leg)));
 
-        let conditioned = self.condition_plates(input, &feet_xy);
+        let conditioned = self.condition_plates(input, &feet_xy, check.restarts());
         frame_quality |= conditioned.quality;
         if frame_quality & INPUT_FAULTS != 0 {
             self.counters.rejected += 1;

@@ -3,7 +3,8 @@
 //! (`assign`), summed into one external wrench per leg.
 //!
 //! Assumes the frame is on its stream's course; a restart of the plate stream reaches the
-//! conditioners through [`PlateConditioner::restart`].
+//! conditioners through [`PlateConditioner::restart`]. [`Settling`] keeps the frames after
+//! any disturbance of the filters' input flagged until it has decayed.
 
 use nalgebra::Vector3;
 
@@ -59,6 +60,67 @@ pub(super) struct LegLoads {
     pub(super) unowned: [bool; 2],
     /// `plate_unassigned` when a loaded plate went to no leg under `auto`.
     pub(super) quality: u32,
+}
+
+/// Bits of a plate reading the checks replaced before the filters (zero load, a held COP),
+/// or used though its publisher flagged it.
+const REPLACED: u32 =
+    flags::NON_FINITE | flags::FORCE_RANGE | flags::COP_OUTSIDE | flags::PLATE_FLAGGED;
+
+/// Until when the plate and pose filters are settling from their last disturbance.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Settling {
+    /// How long a disturbance shows in the GRF filters' output, ns (0 without a filter).
+    plate_ns: u64,
+    /// Frame times, ns, before which the GRF and the pose filters are still settling.
+    plate_until_ns: u64,
+    kinematics_until_ns: u64,
+    /// The seq of the last plate frame the GRF filters took: any other step is a sample
+    /// they missed (lost on the way, rejected, or declaring no plate).
+    last_seq: Option<u64>,
+}
+
+impl Settling {
+    pub(super) fn new(c: &BiquadCoefficients, rate_hz: f64) -> Settling {
+        Settling {
+            plate_ns: settling_ns(c, rate_hz),
+            plate_until_ns: 0,
+            kinematics_until_ns: 0,
+            last_seq: None,
+        }
+    }
+
+    /// The GRF filters were redesigned for `rate_hz`.
+    fn redesigned(&mut self, c: &BiquadCoefficients, rate_hz: f64) {
+        self.plate_ns = settling_ns(c, rate_hz);
+    }
+
+    /// The pose filters were disturbed by the pose at `t_ns` and settle over `settle_ns`.
+    pub(super) fn disturb_kinematics(&mut self, t_ns: u64, settle_ns: u64) {
+        self.kinematics_until_ns = self.kinematics_until_ns.max(t_ns.saturating_add(settle_ns));
+    }
+
+    /// The GRF filters take plate frame (`seq`, `t_ns`); `disturbed` when its input is no
+    /// continuation of the last (a restart, a redesign, a replaced reading). Returns
+    /// `filter_settling` while either filter is still settling.
+    pub(super) fn plate_frame(&mut self, seq: u64, t_ns: u64, disturbed: bool) -> u32 {
+        let missed = self
+            .last_seq
+            .is_some_and(|last| seq != last.wrapping_add(1));
+        self.last_seq = Some(seq);
+        if disturbed || missed {
+            self.plate_until_ns = t_ns.saturating_add(self.plate_ns);
+        }
+        if t_ns < self.plate_until_ns || t_ns < self.kinematics_until_ns {
+            flags::FILTER_SETTLING
+        } else {
+            0
+        }
+    }
+}
+
+fn settling_ns(c: &BiquadCoefficients, rate_hz: f64) -> u64 {
+    (f64::from(c.settling_samples()) * 1e9 / rate_hz) as u64
 }
 
 impl PlateConditioner {
@@ -127,29 +189,36 @@ impl PlateConditioner {
 }
 
 impl Pipeline {
-    /// Follows the plate rate, redesigning the GRF filters when it drifts.
-    pub(super) fn observe_plate_rate(&mut self, t_ns: u64) {
-        if let Some(hz) = self.plate_rate.observe(t_ns) {
-            let c = BiquadCoefficients::lowpass_or_identity(self.grf_cutoff_hz, hz);
-            for p in self.plates.iter_mut() {
-                p.filter.set_coefficients(c);
-            }
+    /// Follows the plate rate, redesigning the GRF filters when it drifts; true when it did.
+    fn observe_plate_rate(&mut self, seq: u64, t_ns: u64) -> bool {
+        let Some(hz) = self.plate_rate.observe(seq, t_ns) else {
+            return false;
+        };
+        let c = BiquadCoefficients::lowpass_or_identity(self.grf_cutoff_hz, hz);
+        for p in self.plates.iter_mut() {
+            p.filter.set_coefficients(c);
         }
+        self.settling.redesigned(&c, hz);
+        true
     }
 
-    /// Validates and conditions every plate reading of the frame. `feet_xy` stand in for
-    /// the plate outlines in the COP check where none are configured.
+    /// Validates and conditions every plate reading of the frame, the GRF filters designed
+    /// for the stream's rate. `feet_xy` stand in for the plate outlines in the COP check
+    /// where none are configured; `restarted` when the frame starts a new course. The
+    /// quality includes `filter_settling` while the filters settle from a disturbance.
     pub(super) fn condition_plates(
         &mut self,
         input: &ForcePlateFrame,
         feet_xy: &[Option<[f64; 2]>; 2],
+        restarted: bool,
     ) -> ConditionedPlates {
+        let redesigned = self.observe_plate_rate(input.seq, input.t_ns);
         let mut quality = 0;
         let declared = input.plate_count as usize;
-        if declared > MAX_PLATES {
+        if declared > self.configured_plates {
             quality |= flags::PLATE_FLAGGED;
         }
-        let count = declared.min(MAX_PLATES);
+        let count = declared.min(self.configured_plates);
         let mut plates = [ConditionedPlate::default(); MAX_PLATES];
         for (i, c) in plates.iter_mut().enumerate().take(count) {
             let checked = validate::check_plate(
@@ -165,6 +234,8 @@ impl Pipeline {
                 self.stance_threshold_n,
             );
         }
+        let disturbed = redesigned || restarted || quality & REPLACED != 0;
+        quality |= self.settling.plate_frame(input.seq, input.t_ns, disturbed);
         ConditionedPlates {
             plates,
             count,

@@ -293,13 +293,18 @@ fn bad_input_is_flagged_counted_and_never_fatal() {
         w.next_plates();
     }
     let gap = w.next_plates();
-    assert_eq!(w.send(&gap).quality, flags::SEQ_GAP);
+    // The GRF filters missed those frames: settling from here on.
+    assert_eq!(
+        w.send(&gap).quality,
+        flags::SEQ_GAP | flags::FILTER_SETTLING
+    );
 
     let mut count = w.next_plates();
     count.plate_count = 99;
     assert_ne!(w.send(&count).quality & flags::PLATE_FLAGGED, 0);
     w.walk_ms(10);
-    assert_eq!(w.frames.last().unwrap().quality, 0);
+    // Clean of input faults; the GRF filters are still settling from the gap.
+    assert_eq!(w.frames.last().unwrap().quality, flags::FILTER_SETTLING);
 
     let c = w.pipeline.counters();
     assert_eq!(c.frames_in, 100 + 5 + 10);
@@ -520,7 +525,10 @@ fn without_plate_outlines_a_cop_far_from_both_feet_is_flagged() {
     f.plates[0].force_n[2] = 700.0;
     f.plates[0].cop_m = [10.0, 0.0, 0.0];
     assert_ne!(w.send(&f).quality & flags::COP_OUTSIDE, 0);
+    // The held COP went through the filters: settling for 35 ms at 30 Hz and 1 kHz.
     w.walk_ms(5);
+    assert_eq!(w.frames.last().unwrap().quality, flags::FILTER_SETTLING);
+    w.walk_ms(35);
     assert_eq!(w.frames.last().unwrap().quality, 0);
 }
 
@@ -602,4 +610,143 @@ fn a_lost_foot_s_plate_is_flagged_unassigned_not_given_to_the_other_foot() {
     assert_eq!(right.stance, 1);
     let bit = flags::PLATE_UNASSIGNED.trailing_zeros() as usize;
     assert!(faults.plate[bit] > 900, "{}", faults.plate[bit]);
+}
+
+/// Bits a frame may carry and still be clean: the solver's own, and a swing leg's `no_plate`.
+const NOT_ABOUT_INPUT: u32 = flags::NO_PLATE
+    | flags::ENVELOPE_APPROXIMATE
+    | flags::SOLVER_FALLBACK
+    | flags::RESERVES_USED
+    | flags::MUSCLE_RANGE;
+
+/// The walk of [`Walk`] for `ms` plate frames, through a fresh pipeline; `fault` may change
+/// each plate frame (given its slot) or drop it (false). Poses are always sent.
+fn faulted_walk(
+    ms: u64,
+    mut fault: impl FnMut(u64, &mut ForcePlateFrame) -> bool,
+) -> (Vec<KneeLoadFrame>, Vec<StepEvent>) {
+    let mut w = Walk::new();
+    for slot in 0..ms {
+        let mut f = w.next_plates();
+        if fault(slot, &mut f) {
+            w.send(&f);
+        }
+    }
+    (w.frames, w.steps)
+}
+
+/// The largest difference, N, between a clean frame of `faulted` and the frame of `clean` at
+/// the same time, over both legs' vertical GRF and medial force; and how many were clean.
+fn clean_frame_error(clean: &[KneeLoadFrame], faulted: &[KneeLoadFrame]) -> (f64, usize) {
+    let mut worst: f64 = 0.0;
+    let mut compared = 0;
+    for f in faulted {
+        let quality = f.quality | f.legs[0].quality | f.legs[1].quality;
+        if quality & !NOT_ABOUT_INPUT != 0 {
+            continue;
+        }
+        let Some(c) = clean.iter().find(|c| c.t_source_ns == f.t_source_ns) else {
+            continue;
+        };
+        compared += 1;
+        for (a, b) in f.legs.iter().zip(&c.legs) {
+            worst = worst
+                .max((a.vertical_grf_n - b.vertical_grf_n).abs())
+                .max((a.medial_n - b.medial_n).abs());
+        }
+    }
+    (worst, compared)
+}
+
+/// Every clean step of `faulted` is a step of `clean`: the same stance, the same peak.
+fn unclean_or_true_steps(clean: &[StepEvent], faulted: &[StepEvent]) -> Result<(), String> {
+    for s in faulted.iter().filter(|s| s.quality & !NOT_ABOUT_INPUT == 0) {
+        let same = clean.iter().any(|c| {
+            c.leg == s.leg
+                && c.t_heel_strike_ns == s.t_heel_strike_ns
+                && c.t_toe_off_ns == s.t_toe_off_ns
+                && (c.peak1_medial_n - s.peak1_medial_n).abs() < 1.0
+        });
+        if !same {
+            return Err(format!("a clean step no clean stream has: {s:?}"));
+        }
+    }
+    Ok(())
+}
+
+fn assert_no_clean_wrong_number(name: &str, faulted: (Vec<KneeLoadFrame>, Vec<StepEvent>)) {
+    let (clean_frames, clean_steps) = faulted_walk(3000, |_, _| true);
+    let (frames, steps) = faulted;
+    let (worst, compared) = clean_frame_error(&clean_frames, &frames);
+    assert!(compared > 1000, "{name}: only {compared} clean frames");
+    // 1 % of a 800 N disturbance, the most a settled filter may still carry.
+    assert!(
+        worst < 8.0,
+        "{name}: a clean frame is {worst:.2} N off the clean stream"
+    );
+    if let Err(e) = unclean_or_true_steps(&clean_steps, &steps) {
+        panic!("{name}: {e}");
+    }
+}
+
+#[test]
+fn a_lossy_link_then_a_restart_gives_no_clean_wrong_number() {
+    // Two of every three frames lost for 400 ms, then the publisher restarts (seq from 0,
+    // the clock running on) mid-stance.
+    let faulted = faulted_walk(3000, |slot, f| {
+        if slot >= 1200 {
+            f.seq = slot - 1200;
+        }
+        !(800..1200).contains(&slot) || slot % 3 == 0
+    });
+    assert_no_clean_wrong_number("lossy link, restart", faulted);
+}
+
+#[test]
+fn a_storm_of_single_lost_frames_gives_no_clean_wrong_number() {
+    let faulted = faulted_walk(3000, |slot, _| {
+        !(500..1500).contains(&slot) || slot % 2 == 0
+    });
+    assert_no_clean_wrong_number("gap storm", faulted);
+}
+
+#[test]
+fn an_overflowed_burst_gives_no_clean_wrong_number() {
+    // What a queue overflow leaves: runs of frames lost, some past `max_seq_gap`.
+    let faulted = faulted_walk(3000, |slot, _| {
+        !(700..1700).contains(&slot) || slot % 250 < 40
+    });
+    assert_no_clean_wrong_number("burst", faulted);
+}
+
+#[test]
+fn a_frame_without_plates_mid_stance_is_flagged_and_splits_nothing() {
+    let mut held = None;
+    let faulted = faulted_walk(3000, |slot, f| {
+        if slot == 1250 {
+            // 250 ms into the right stance.
+            f.plate_count = 0;
+            held = Some(f.seq);
+        }
+        true
+    });
+    let frame = faulted.0.iter().find(|f| Some(f.seq) == held).copied();
+    let frame = frame.unwrap_or_default();
+    assert_ne!(frame.quality & flags::PLATE_FLAGGED, 0, "{frame:?}");
+    // The right stance it fell in is one step, as on the clean stream.
+    let (_, clean_steps) = faulted_walk(3000, |_, _| true);
+    assert_eq!(faulted.1.len(), clean_steps.len(), "{:?}", faulted.1);
+    assert_no_clean_wrong_number("plate_count 0", faulted);
+}
+
+#[test]
+fn a_plate_count_above_the_configured_plates_is_flagged() {
+    let mut w = Walk::new();
+    w.walk_ms(100);
+    let mut f = w.next_plates();
+    f.plate_count = 3;
+    f.plates[2].force_n = [0.0, 0.0, 900.0];
+    let out = w.send(&f);
+    assert_ne!(out.quality & flags::PLATE_FLAGGED, 0);
+    assert_eq!(w.pipeline.counters().rejected, 1);
 }
