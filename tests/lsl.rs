@@ -328,3 +328,320 @@ fn the_bridges_channel_rules_hold_for_every_source_layout() {
     );
     assert!(String::from_utf8_lossy(&out.stderr).contains("OK"));
 }
+
+/// A running process whose stderr is read line by line as it comes, so a test can wait for
+/// what it says.
+struct Watched {
+    proc: Proc,
+    lines: std::sync::Arc<std::sync::Mutex<Vec<String>>>,
+    reader: Option<std::thread::JoinHandle<()>>,
+}
+
+impl Watched {
+    fn new(mut proc: Proc) -> Watched {
+        use std::io::BufRead;
+        let stderr = proc.child.as_mut().unwrap().stderr.take().unwrap();
+        let lines = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+        let sink = lines.clone();
+        let reader = std::thread::spawn(move || {
+            for line in std::io::BufReader::new(stderr)
+                .lines()
+                .map_while(Result::ok)
+            {
+                sink.lock().unwrap().push(line);
+            }
+        });
+        Watched {
+            proc,
+            lines,
+            reader: Some(reader),
+        }
+    }
+
+    /// The first line containing `text`, waiting up to `timeout` for it.
+    fn wait_for(&self, text: &str, timeout: Duration) -> String {
+        let deadline = Instant::now() + timeout;
+        loop {
+            if let Some(l) = self.lines.lock().unwrap().iter().find(|l| l.contains(text)) {
+                return l.clone();
+            }
+            assert!(
+                Instant::now() < deadline,
+                "no line with {text:?} within {timeout:?}: {:#?}",
+                self.lines.lock().unwrap()
+            );
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+
+    /// SIGTERM, a clean exit required; every line it wrote to stderr.
+    fn stop(mut self) -> Vec<String> {
+        let out = self.proc.terminate(Duration::from_secs(20));
+        self.reader.take().unwrap().join().unwrap();
+        let lines = std::mem::take(&mut *self.lines.lock().unwrap());
+        assert!(out.status.success(), "{:?}: {lines:#?}", out.status);
+        assert!(
+            !lines.iter().any(|l| l.contains("Traceback")),
+            "a traceback: {lines:#?}"
+        );
+        lines
+    }
+}
+
+/// Every frame of `T` on `inbox` until `done` says enough, or `timeout` passes.
+fn collect<T: genu_schemas::services::TopicPayload>(
+    session: &genu_schemas::ports::Session,
+    inboxes: (
+        &genu_schemas::ports::Inbox<T>,
+        &genu_schemas::ports::Inbox<genu_schemas::MarkerFrame>,
+    ),
+    timeout: Duration,
+    mut done: impl FnMut(usize, usize) -> bool,
+) -> (Vec<T>, Vec<genu_schemas::MarkerFrame>) {
+    let (mut a, mut b) = (Vec::new(), Vec::new());
+    let deadline = Instant::now() + timeout;
+    while !done(a.len(), b.len()) && Instant::now() < deadline {
+        let _ = inboxes.0.wait(Duration::from_millis(20));
+        while let Some(f) = inboxes.0.try_next().unwrap() {
+            a.push(f);
+        }
+        while let Some(f) = inboxes.1.try_next().unwrap() {
+            b.push(f);
+        }
+        assert!(!session.interrupted());
+    }
+    (a, b)
+}
+
+fn lsl_in(prefix: &str, source: &str) -> Watched {
+    Watched::new(bridge(&[
+        "in",
+        "--prefix",
+        prefix,
+        "--markers",
+        &format!("source_id={source}:mocap"),
+        "--forces",
+        &format!("source_id={source}:force"),
+    ]))
+}
+
+fn host() -> String {
+    let out = python().output(&["-c", "import socket; print(socket.gethostname())"]);
+    String::from_utf8_lossy(&out.stdout).trim().to_string()
+}
+
+#[test]
+fn a_pose_and_a_plate_frame_with_one_lsl_stamp_get_one_monotonic_time_on_every_start() {
+    use genu_schemas::ports::Session;
+    use genu_schemas::{ForcePlateFrame, MarkerFrame};
+
+    // genud takes, for a plate frame, the newest pose at or before it: a pose a few ns late
+    // is the previous pose's frame. So each start must map equal stamps to equal ns.
+    let py = python();
+    for start in 0..5 {
+        let d = Domain::new("lslpair");
+        let source = format!("genu-test-pair:{}:{}", host(), d.prefix);
+        let session = Session::open(&d.prefix, "test-pair").unwrap();
+        let plates = session.inbox::<ForcePlateFrame>(1024, 0).unwrap();
+        let markers = session.inbox::<MarkerFrame>(256, 0).unwrap();
+        let bridge = lsl_in(&d.prefix, &source);
+        let player = py.spawn_test_script("lsl_pairing_source.py", &[&source]);
+        let (plates_got, markers_got) = collect(
+            &session,
+            (&plates, &markers),
+            Duration::from_secs(60),
+            |p, m| p >= 500 && m >= 50,
+        );
+        let played = player.wait_output(LONG);
+        let said = bridge.stop();
+        drop((plates, markers, session));
+        d.assert_clean();
+        assert!(
+            played.status.success(),
+            "{}",
+            String::from_utf8_lossy(&played.stderr)
+        );
+        assert_eq!(
+            (plates_got.len(), markers_got.len()),
+            (500, 50),
+            "{said:#?}"
+        );
+        let offsets: Vec<&String> = said
+            .iter()
+            .filter(|l| l.contains("shared by every input"))
+            .collect();
+        assert_eq!(offsets.len(), 1, "{said:#?}");
+        // Marker sample j is plate sample 10 j's instant: the same ns, not a few ns apart.
+        let plate_t: Vec<u64> = plates_got.iter().map(|f| f.t_ns).collect();
+        for (j, m) in markers_got.iter().enumerate() {
+            assert_eq!(
+                m.t_ns,
+                plate_t[10 * j],
+                "start {start}, marker {j}: {said:#?}"
+            );
+        }
+        eprintln!("start {start}: {}", offsets[0]);
+    }
+}
+
+#[test]
+fn a_source_refused_paused_and_restarted_in_a_new_format_never_stops_the_bridge() {
+    use genu_schemas::ports::Session;
+    use genu_schemas::{ForcePlateFrame, MarkerFrame};
+
+    let py = python();
+    let d = Domain::new("lsllife");
+    let source = format!("genu-test-life:{}:{}", host(), d.prefix);
+    let session = Session::open(&d.prefix, "test-life").unwrap();
+    let plates = session.inbox::<ForcePlateFrame>(1024, 0).unwrap();
+    let markers = session.inbox::<MarkerFrame>(256, 0).unwrap();
+    let bridge = lsl_in(&d.prefix, &source);
+    let life = py.spawn_test_script("lsl_source_life.py", &[&source, "2.5"]);
+    // Three runs of 1 s: 500 plate and 100 marker samples each.
+    let (plates_got, markers_got) = collect(&session, (&plates, &markers), LONG, |p, m| {
+        p >= 1500 && m >= 300
+    });
+    let lived = life.wait_output(LONG);
+    assert!(
+        lived.status.success(),
+        "{}",
+        String::from_utf8_lossy(&lived.stderr)
+    );
+    // The refused source went about 15 s ago (the bridge used to crash 10–15 s after it);
+    // the bridge is still there and stops cleanly.
+    let said = bridge.stop();
+    drop((plates, markers, session));
+    d.assert_clean();
+    for line in &said {
+        eprintln!("{line}");
+    }
+    let runs: serde_json::Value = serde_json::from_slice(&lived.stdout).unwrap();
+    assert_eq!(runs.as_array().unwrap().len(), 3, "{runs}");
+    assert_eq!(
+        (plates_got.len(), markers_got.len()),
+        (1500, 300),
+        "{said:#?}"
+    );
+
+    // The unreadable stream: refused once, never opened again.
+    let refused: Vec<&String> = said
+        .iter()
+        .filter(|l| l.contains("marker 'B' has no Z channel"))
+        .collect();
+    assert_eq!(refused.len(), 1, "{said:#?}");
+    // Pauses are pauses: every seq in order, none skipped, and two pauses per stream.
+    assert!(
+        plates_got
+            .iter()
+            .enumerate()
+            .all(|(i, f)| f.seq == i as u64)
+    );
+    assert!(
+        markers_got
+            .iter()
+            .enumerate()
+            .all(|(i, f)| f.seq == i as u64)
+    );
+    for what in ["forces", "markers"] {
+        let summary = said
+            .iter()
+            .find(|l| l.starts_with(&format!("lsl: {what}: ")) && l.contains("samples,"))
+            .unwrap();
+        assert!(
+            summary.contains("0 missing by time stamp, 2 pauses"),
+            "{summary}"
+        );
+    }
+    // The double64 run was re-opened (liblsl cannot reconnect an inlet across formats), and
+    // its samples are the same forces.
+    assert!(
+        said.iter()
+            .any(|l| l.contains("forces: re-opened on") && l.contains("double64")),
+        "{said:#?}"
+    );
+    assert!(plates_got.iter().all(|f| f.plates[0].force_n[2] == 700.0));
+    assert!(markers_got.iter().all(|f| f.valid_mask[0] & 0b11 == 0b11));
+}
+
+#[test]
+fn lsl_out_without_a_rate_says_genud_is_missing_and_loses_no_first_frame() {
+    use genu_schemas::KneeLoadFrame;
+    use genu_schemas::clock::monotonic_ns;
+    use genu_schemas::ports::Session;
+
+    let py = python();
+    let d = Domain::new("lslout");
+    let tmp = TempDir::new("lslout");
+    let out = Watched::new(bridge(&["out", "--prefix", &d.prefix]));
+    // No genud on the prefix: said, with what starts one.
+    let line = out.wait_for("no genud", Duration::from_secs(30));
+    assert!(
+        line.contains(&format!("genud --prefix {}", d.prefix)),
+        "{line}"
+    );
+    // genud's place taken by this test: 2000 frames at 1 kHz on P/knee_load. The outlet opens
+    // after the first 50 give the rate, and the client finds it some time later.
+    let session = Session::open(&d.prefix, "test-knee-load").unwrap();
+    let loads = session.outbox::<KneeLoadFrame>().unwrap();
+    let collected = tmp.path("collected.json");
+    let ready = tmp.path("ready");
+    let collector = py.spawn_test_script(
+        "lsl_collect.py",
+        &[
+            &d.prefix,
+            collected.to_str().unwrap(),
+            "2",
+            ready.to_str().unwrap(),
+        ],
+    );
+    const FRAMES: u64 = 2000;
+    let start = monotonic_ns();
+    for seq in 0..FRAMES {
+        let due = start + seq * 1_000_000;
+        while monotonic_ns() < due {
+            std::thread::sleep(Duration::from_micros(200));
+        }
+        let frame = KneeLoadFrame {
+            seq,
+            t_source_ns: due,
+            t_publish_ns: monotonic_ns(),
+            ..Default::default()
+        };
+        loads.send(frame).unwrap();
+    }
+    let collector = collector.wait_output(LONG);
+    let said = out.stop();
+    drop((loads, session));
+    d.assert_clean();
+    assert!(
+        collector.status.success(),
+        "{}",
+        String::from_utf8_lossy(&collector.stderr)
+    );
+    let got: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&collected).unwrap()).unwrap();
+    eprintln!(
+        "lsl out without --rate: {} of {FRAMES} frames reached the client",
+        got["frames"]
+    );
+    assert_eq!(got["first_seq"], 0, "{said:#?}");
+    assert_eq!(got["frames"], FRAMES, "{said:#?}");
+    assert_eq!(got["missing"], 0);
+}
+
+#[test]
+fn lsl_in_with_every_stream_none_is_an_error() {
+    let out = bridge(&[
+        "in",
+        "--markers",
+        "none",
+        "--forces",
+        "none",
+        "--emg",
+        "none",
+    ])
+    .wait_output(Duration::from_secs(30));
+    assert_eq!(out.status.code(), Some(2));
+    let text = String::from_utf8_lossy(&out.stderr);
+    assert!(text.contains("nothing to bridge"), "{text}");
+}

@@ -9,7 +9,10 @@ import contextlib
 import io
 
 from genu import wire
-from genu.lsl.bridge_in import EmgInput, ForceInput, _Input, _Numbering
+import pylsl
+
+from genu.lsl.bridge_in import EmgInput, ForceInput, Stream, _Input, _Numbering
+from genu.lsl.streams import channels_of
 from genu.lsl.channels import (
     Channel,
     ChannelError,
@@ -149,14 +152,22 @@ class Forces(unittest.TestCase):
 
 class Numbering(unittest.TestCase):
     def test_missing_samples_of_a_regular_stream_skip_seqs(self):
-        n = _Numbering(100.0)
+        n = _Numbering(100.0, 1.0)
         seqs = [n.next(t) for t in (0, 10_000_000, 20_000_000, 50_000_000, 60_100_000)]
         self.assertEqual(seqs, [0, 1, 2, 5, 6])
         self.assertEqual(n.missing, 2)
 
     def test_an_irregular_stream_counts_one_by_one(self):
-        n = _Numbering(0.0)
+        n = _Numbering(0.0, 1.0)
         self.assertEqual([n.next(t) for t in (0, 10, 5_000_000_000)], [0, 1, 2])
+
+    def test_a_pause_is_counted_as_a_pause_not_as_lost_samples(self):
+        # A 1 kHz source stopped for 72 s: one seq on, one pause, nothing missing.
+        n = _Numbering(1000.0, 1.0)
+        seqs = [n.next(t) for t in (0, 1_000_000, 72_001_000_000, 72_002_000_000)]
+        self.assertEqual(seqs, [0, 1, 2, 3])
+        self.assertEqual((n.missing, n.pauses), (0, 1))
+        self.assertAlmostEqual(n.paused_s, 72.0)
 
 
 class FakeInlet:
@@ -184,7 +195,7 @@ class Streams(unittest.TestCase):
     def test_a_silent_stream_is_reported_once_and_again_when_it_resumes(self):
         # Nothing before the first sample is silence; after it, one line each way.
         inlet = FakeInlet([([], []), ([[1.0]], [0.0]), ([], []), ([], []), ([[2.0]], [0.01])])
-        stream = _Input(inlet, FakeInfo(), "markers")
+        stream = _Input(Stream(inlet, FakeInfo(), 0.0), "markers")
         stream.silent_after_s = 0.0
         err = io.StringIO()
         with contextlib.redirect_stderr(err):
@@ -194,6 +205,26 @@ class Streams(unittest.TestCase):
         self.assertEqual(len(lines), 2, lines)
         self.assertIn("no samples", lines[0])
         self.assertIn("samples again", lines[1])
+
+    def test_a_reopened_source_skips_what_the_old_inlet_delivered(self):
+        # The new inlet's first chunk overlaps the old one's last sample: sent once.
+        old = _Input(Stream(FakeInlet([([[1.0], [2.0]], [0.0, 0.01])]), FakeInfo(), 0.0), "forces")
+        old.numbering.next(0)
+        old.numbering.next(10_000_000)
+        new = _Input(Stream(FakeInlet([([[2.0], [3.0]], [0.01, 0.02])]), FakeInfo(), 0.0, old.tally), "forces")
+        samples, t_ns = new.pull()
+        self.assertEqual((samples, t_ns), ([[3.0]], [20_000_000]))
+        self.assertEqual(new.tally.overlap, 1)
+
+    def test_a_description_listing_another_channel_count_is_refused(self):
+        info = pylsl.StreamInfo("mocap", "Mocap", 3, 100.0, pylsl.cf_float32, "count-test")
+        chans = info.desc().append_child("channels")
+        for label in ("A_X", "A_Y", "A_Z", "B_X"):
+            chans.append_child("channel").append_child_value("label", label)
+        with self.assertRaisesRegex(ChannelError, "lists 4 channels but the stream carries 3"):
+            channels_of(info)
+        bare = pylsl.StreamInfo("mocap", "Mocap", 3, 100.0, pylsl.cf_float32, "count-test")
+        self.assertEqual([c.label for c in channels_of(bare)], ["", "", ""])
 
     def test_a_bad_plate_sample_is_flagged_and_plate_forces_turned_onto_the_body(self):
         f = ForceInput.__new__(ForceInput)
@@ -240,7 +271,8 @@ class Emg(unittest.TestCase):
         samples = [[float(k), -float(k)] for k in range(len(stamps))]
         info = FakeInfo()
         info.nominal_srate = lambda: 1000.0
-        _Input.__init__(e, FakeInlet([(samples[:20], stamps[:20]), (samples[20:], stamps[20:])]), info, "emg")
+        inlet = FakeInlet([(samples[:20], stamps[:20]), (samples[20:], stamps[20:])])
+        _Input.__init__(e, Stream(inlet, info, 0.0), "emg")
         e.channels = parse_emg([Channel(label="a"), Channel(label="b")], 1, None, 16)
         e.labels = e.channels.labels
         e.port, e.frame, e.frames = Port(), None, 0

@@ -9,10 +9,8 @@ import time
 
 from ..errors import GenuError, Interrupted
 from ..ports import DEFAULT_PREFIX, Session
-from .channels import ChannelError
-from .streams import describe, find, log, open_inlet
-
-RETRY_S = 2.0
+from .clock import local_minus_monotonic_s
+from .streams import log
 
 
 def _origin(text: str):
@@ -61,49 +59,50 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
-def _run_in(session: Session, a) -> list:
-    from .bridge_in import EmgInput, ForceInput, MarkerInput
+def _builders(a, ports, offset_s: float) -> dict:
+    """Per wanted stream, how to make its input from an opened inlet."""
+    from .bridge_in import EmgInput, ForceInput, MarkerInput, Stream
 
+    def stream(inlet, info, carried):
+        return Stream(inlet, info, offset_s, carried)
+
+    return {
+        "markers": lambda *s: MarkerInput(ports, stream(*s), a.up, a.marker_unit),
+        "forces": lambda *s: ForceInput(
+            ports, stream(*s), a.up, a.force_on, dict(a.plate_origin), a.surface_z_m
+        ),
+        "emg": lambda *s: EmgInput(ports, stream(*s), a.emg_channels),
+    }
+
+
+def _run_in(session: Session, a) -> list:
+    from .sources import Ports, Resolver, Source
+
+    # One offset for every input: plates and poses with the same LSL stamp get the same ns.
+    offset_s = local_minus_monotonic_s()
+    log(f"in: LSL clock − CLOCK_MONOTONIC {offset_s * 1e6:+.1f} µs, shared by every input")
+    builders = _builders(a, Ports(session), offset_s)
+    resolver = Resolver()
     wanted = {"markers": a.markers, "forces": a.forces, "emg": a.emg}
-    inputs = {}
-    refused = {}
-    while len(inputs) < sum(q != "none" for q in wanted.values()):
-        for what, query in wanted.items():
-            if query == "none" or what in inputs:
-                continue
-            info = find(query)
-            if info is None:
-                if what not in refused:
-                    log(f"{what}: waiting for an LSL stream {query}")
-                    refused[what] = None
-                continue
-            try:
-                inlet, full = open_inlet(info)
-                if what == "markers":
-                    inputs[what] = MarkerInput(session, inlet, full, a.up, a.marker_unit)
-                elif what == "emg":
-                    inputs[what] = EmgInput(session, inlet, full, a.emg_channels)
-                else:
-                    inputs[what] = ForceInput(session, inlet, full, a.up, a.force_on,
-                                              dict(a.plate_origin), a.surface_z_m)
-                log(f"{what}: reading {describe(full)}")
-                log(inputs[what].clock.report())
-            except ChannelError as e:
-                # A stream genu cannot read is reported once; a corrected one may follow.
-                if refused.get(what) != str(e):
-                    log(f"{what}: {e}")
-                    refused[what] = str(e)
-                time.sleep(RETRY_S)
-        if session.interrupted():
-            return list(inputs.values())
+    sources = [
+        Source(what, query, builders[what], resolver)
+        for what, query in wanted.items()
+        if query != "none"
+    ]
     while not session.interrupted():
-        if sum(x.poll() for x in inputs.values()) == 0:
+        if sum(s.poll() for s in sources) == 0:
             time.sleep(0.0005)
-    return list(inputs.values())
+    return sources
 
 
 def main(argv=None) -> int:
-    a = _parser().parse_args(argv)
+    parser = _parser()
+    a = parser.parse_args(argv)
+    if a.command == "in" and a.markers == a.forces == a.emg == "none":
+        parser.error(
+            "in: --markers, --forces and --emg are all 'none', so there is nothing to bridge; "
+            "name at least one stream (e.g. --forces type=Force)"
+        )
     try:
         with Session(prefix=a.prefix, name=f"genu-lsl-{a.command}") as session:
             parts = []
@@ -130,7 +129,7 @@ def main(argv=None) -> int:
                 pass
             for part in parts:
                 log(part.summary())
-                clock = getattr(part, "clock", None)
+                clock = getattr(getattr(part, "input", part), "clock", None)
                 if clock is not None:
                     log(clock.report())
     except GenuError as e:

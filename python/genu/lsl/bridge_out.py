@@ -11,11 +11,13 @@ recorder does.
 
 from __future__ import annotations
 
+import collections
 import socket
+import time
 
 import pylsl
 
-from ..ports import KNEE_LOAD, STEPS, Session
+from ..ports import KNEE_LOAD, STATUS, STEPS, Session
 from .clock import LatencyTally, local_minus_monotonic_s
 from .streams import estimate_rate_hz, log, monotonic_ns
 
@@ -49,6 +51,10 @@ STEP_CHANNELS = (
 )
 # Frames whose spacing sets the stream's nominal rate before its outlet opens.
 RATE_FRAMES = 50
+# Samples held for an outlet's first consumer, at most (10 s of 2 kHz plates).
+HOLD_SAMPLES = 20_000
+# genud publishes P/status every second; this long without one means no genud.
+NO_GENUD_S = 3.0
 
 
 def knee_load_labels():
@@ -74,6 +80,61 @@ def source_id(prefix: str, what: str) -> str:
     return f"genu:{socket.gethostname()}:{prefix}:{what}"
 
 
+class _Held:
+    """Samples pushed before an outlet's first consumer, held and then sent to it: an LSL
+    outlet keeps nothing for a consumer that connects later, so without this the frames of
+    the seconds a client takes to find and open the stream never reach it. Bounded: beyond
+    ``limit`` samples the oldest go (counted)."""
+
+    def __init__(self, limit: int):
+        self.samples = collections.deque(maxlen=limit)
+        self.dropped = 0
+        self.released = False
+
+    def push(self, outlet, values, stamp: float) -> None:
+        if self.released:
+            outlet.push_sample(values, stamp)
+            return
+        if len(self.samples) == self.samples.maxlen:
+            self.dropped += 1
+        self.samples.append((values, stamp))
+        self.release(outlet)
+
+    def release(self, outlet) -> None:
+        """Sends what is held once the outlet has its first consumer."""
+        if self.released or outlet is None or not outlet.have_consumers():
+            return
+        self.released = True
+        for v, t in self.samples:
+            outlet.push_sample(v, t)
+        self.samples.clear()
+
+
+class _GenudWatch:
+    """Says when no genud publishes on the domain (no ``P/status`` for ``NO_GENUD_S``), and
+    when one does again: without one ``lsl out`` has nothing to send."""
+
+    def __init__(self, session: Session):
+        self.prefix = session.prefix
+        self.status = session.subscriber(STATUS, buffer=1, history=1)
+        self.last_seen = time.monotonic()
+        self.absent = False
+
+    def check(self) -> None:
+        now = time.monotonic()
+        if self.status.receive_all():
+            self.last_seen = now
+            if self.absent:
+                log(f"out: genud is there on prefix {self.prefix!r}")
+                self.absent = False
+        elif not self.absent and now - self.last_seen > NO_GENUD_S:
+            log(
+                f"out: no genud on prefix {self.prefix!r} (no P/status for {NO_GENUD_S:g} s): "
+                f"start one with `genud --prefix {self.prefix}`; waiting for it"
+            )
+            self.absent = True
+
+
 class KneeLoadOutput:
     """``P/knee_load`` and ``P/steps`` → the two LSL outlets."""
 
@@ -88,6 +149,9 @@ class KneeLoadOutput:
         # connect before data flow; without, it opens once the first frames give the rate.
         self.load_outlet = self._load_outlet(rate_hz) if rate_hz > 0 else None
         self.step_outlet = self._step_outlet()
+        self.held_loads = _Held(HOLD_SAMPLES)
+        self.held_steps = _Held(STEPS.max_buffer)
+        self.genud = _GenudWatch(session)
         self.frames = 0
         self.steps_sent = 0
         self.latency = LatencyTally()
@@ -138,13 +202,14 @@ class KneeLoadOutput:
                 float(leg.stance),
                 float(leg.quality),
             ]
-        self.load_outlet.push_sample(values, self.lsl_s(f.t_source_ns))
+        self.held_loads.push(self.load_outlet, values, self.lsl_s(f.t_source_ns))
         self.frames += 1
         self.latency.add(monotonic_ns() - f.t_publish_ns)
 
     def _push_step(self, s) -> None:
         t = self.lsl_s
-        self.step_outlet.push_sample(
+        self.held_steps.push(
+            self.step_outlet,
             [
                 float(s.leg),
                 float(s.step_index),
@@ -182,9 +247,15 @@ class KneeLoadOutput:
                 self._push_frame(f)
         for s in self.steps.receive_all():
             self._push_step(s)
+        # A consumer may come after the last frame: what is held still reaches it.
+        self.held_loads.release(self.load_outlet)
+        self.held_steps.release(self.step_outlet)
+        self.genud.check()
 
     def summary(self) -> str:
+        dropped = self.held_loads.dropped + self.held_steps.dropped
+        held = "" if not dropped else f"; {dropped} dropped before the first consumer came"
         return (
-            f"out: {self.frames} KneeLoad samples, {self.steps_sent} KneeSteps; "
+            f"out: {self.frames} KneeLoad samples, {self.steps_sent} KneeSteps{held}; "
             f"genud publish → LSL push {self.latency.summary()}"
         )

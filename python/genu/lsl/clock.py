@@ -32,29 +32,35 @@ def local_minus_monotonic_s(reads: int = 50) -> float:
 
 
 class StreamClock:
-    """One inlet's mapping: ``t_ns(stamp)`` = (stamp + correction − local offset) in ns."""
+    """One inlet's mapping: ``t_ns(stamp)`` = (stamp + correction − local offset) in ns.
+
+    The local offset is the bridge's, measured once and shared by all its inputs: two
+    measurements differ by tens of ns, and a pose and a plate frame with the same LSL stamp
+    must land on the same ns, or genud pairs the plate with the pose before it on some
+    starts and not on others."""
 
     REFRESH_S = 2.0
 
-    def __init__(self, inlet: "pylsl.StreamInlet", name: str):
+    def __init__(self, inlet: "pylsl.StreamInlet", name: str, local_offset_s: float):
         self.name = name
         self._inlet = inlet
-        self.local_offset_s = local_minus_monotonic_s()
+        self.local_offset_s = local_offset_s
         self.corrections: List[float] = []
         self.correction_s = 0.0
         self._next_refresh = 0.0
         self.refresh(force=True)
 
     def refresh(self, force: bool = False) -> None:
-        """Samples the inlet's time correction every ``REFRESH_S`` (liblsl estimates it in
-        the background; asking blocks only the first time)."""
+        """Samples the inlet's time correction every ``REFRESH_S``. liblsl estimates it in
+        the background; asking never waits, so a source that is slow to answer (or gone)
+        holds up neither the other inputs nor a SIGTERM."""
         now = time.monotonic()
         if not force and now < self._next_refresh:
             return
         self._next_refresh = now + self.REFRESH_S
         try:
-            c = self._inlet.time_correction(timeout=2.0)
-        except pylsl.util.TimeoutError:
+            c = self._inlet.time_correction(timeout=0.0)
+        except (pylsl.util.TimeoutError, pylsl.util.LostError):
             return
         if math.isfinite(c):
             self.correction_s = c

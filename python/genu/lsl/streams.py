@@ -6,11 +6,11 @@ from __future__ import annotations
 import socket
 import sys
 import time
-from typing import List, Optional
+from typing import List
 
 import pylsl
 
-from .channels import Channel
+from .channels import Channel, ChannelError
 
 
 def log(line: str) -> None:
@@ -34,17 +34,11 @@ def matches(info: "pylsl.StreamInfo", query: str) -> bool:
     return have.lower() == value.strip().lower()
 
 
-def find(query: str, wait_s: float = 1.0) -> Optional["pylsl.StreamInfo"]:
-    """The first stream on the network that ``query`` picks, or None within ``wait_s``."""
-    for info in pylsl.resolve_streams(wait_time=wait_s):
-        if matches(info, query):
-            return info
-    return None
-
-
 def channels_of(info: "pylsl.StreamInfo") -> List[Channel]:
-    """Each channel's declared metadata (``desc/channels/channel``), in order; channels the
-    description leaves out come back with empty labels."""
+    """Each channel's declared metadata (``desc/channels/channel``), in order. A stream that
+    describes no channels gets empty labels; one whose description lists another number of
+    channels than it carries is refused, since which listed channel is which value is then a
+    guess."""
     out = []
     ch = info.desc().child("channels").child("channel")
     while not ch.empty():
@@ -58,9 +52,15 @@ def channels_of(info: "pylsl.StreamInfo") -> List[Channel]:
             )
         )
         ch = ch.next_sibling("channel")
-    while len(out) < info.channel_count():
-        out.append(Channel(label=""))
-    return out[: info.channel_count()]
+    if not out:
+        return [Channel(label="") for _ in range(info.channel_count())]
+    if len(out) != info.channel_count():
+        raise ChannelError(
+            f"{describe(info)}: its description lists {len(out)} channels but the stream "
+            f"carries {info.channel_count()}: make the source's channel description "
+            f"(desc/channels) list exactly one entry per channel"
+        )
+    return out
 
 
 def acquisition(info: "pylsl.StreamInfo", key: str) -> str:
@@ -73,21 +73,18 @@ def is_local(info: "pylsl.StreamInfo") -> bool:
     return info.hostname() == socket.gethostname()
 
 
+# liblsl's channel formats by number (lsl_channel_format_t).
+FORMATS = {1: "float32", 2: "double64", 3: "string", 4: "int32", 5: "int16", 6: "int8", 7: "int64"}
+
+
 def describe(info: "pylsl.StreamInfo") -> str:
     rate = info.nominal_srate()
+    fmt = FORMATS.get(info.channel_format(), "undefined format")
     return (
-        f"{info.name()!r} (type {info.type()}, {info.channel_count()} channels, "
+        f"{info.name()!r} (type {info.type()}, {info.channel_count()} {fmt} channels, "
         f"{'irregular' if rate == 0 else f'{rate:g} Hz'}, source {info.source_id()!r} "
         f"on {info.hostname()})"
     )
-
-
-def open_inlet(info: "pylsl.StreamInfo", timeout_s: float = 10.0):
-    """An inlet on ``info`` and the full description (with ``desc``) it serves."""
-    inlet = pylsl.StreamInlet(info, max_buflen=30, recover=True)
-    full = inlet.info(timeout=timeout_s)
-    inlet.open_stream(timeout=timeout_s)
-    return inlet, full
 
 
 def estimate_rate_hz(t_ns: List[int]) -> float:
