@@ -507,3 +507,82 @@ with genu.Session(prefix=sys.argv[1], name="py-subject") as s:
     genud.stop();
     d.assert_clean();
 }
+
+#[test]
+fn a_python_publisher_killed_mid_stance_and_restarted_publishes_the_stance_interrupted() {
+    // As after a `genu replay` restart: the stance the SIGKILL cut short is published with
+    // `step_interrupted` and counted, though the new subject's session starts a new pipeline.
+    let d = Domain::new("pyrestart");
+    let genud = start_genud(&d, &[]);
+    let session = Session::open(&d.prefix, "test-steps").unwrap();
+    let steps = session.inbox::<StepEvent>(64, 0).unwrap();
+    // The tracker's part, running on across the publisher's restart: the upright poses of
+    // the fault tests' walk in place, at 100 Hz on the monotonic clock.
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let poses = {
+        let (stop, prefix) = (stop.clone(), d.prefix.clone());
+        std::thread::spawn(move || {
+            let crafter = util::craft::Crafter::open(&prefix, "test-poses");
+            let mut pose = util::craft::WalkInPlace::default().kinematics();
+            while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                pose.t_ns = genu_schemas::clock::monotonic_ns();
+                crafter.pose(pose);
+                pose.seq += 1;
+                std::thread::sleep(Duration::from_millis(10));
+            }
+        })
+    };
+    let py = python();
+    let mut first = Some(py.spawn_test_script("walk_publisher.py", &[&d.prefix, "first", "5"]));
+    let lines = Lines::of(first.as_mut().unwrap());
+    assert_eq!(lines.next(&mut first, "walking"), "walking");
+    assert_eq!(lines.next(&mut first, "mid-stance"), "mid-stance");
+    let first = first.take().unwrap();
+    first.signal(libc::SIGKILL);
+    let _ = first.wait_output(LONG);
+    let second = py.spawn_test_script("walk_publisher.py", &[&d.prefix, "second", "2.5"]);
+    let second = second.wait_output(LONG);
+    assert_success("the second publisher", &second);
+    let status = d.status_until(Duration::from_secs(10), |s| {
+        s["steps_out"].as_u64() >= Some(4)
+    });
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    poses.join().unwrap();
+    let mut got = Vec::new();
+    while let Some(s) = steps.try_next().unwrap() {
+        got.push(s);
+    }
+    // The killed publisher's files go with a dead-node cleanup, as any process's would.
+    session.cleanup_dead_nodes();
+    drop((steps, session));
+    genud.stop();
+    d.assert_clean();
+    let interrupted: Vec<&StepEvent> = got
+        .iter()
+        .filter(|s| s.quality & genu_schemas::flags::STEP_INTERRUPTED != 0)
+        .collect();
+    eprintln!(
+        "{} steps, {} interrupted; status steps_interrupted {}",
+        got.len(),
+        interrupted.len(),
+        status["steps_interrupted"]
+    );
+    for s in &got {
+        eprintln!(
+            "leg {} heel strike {} toe-off {} ms, quality {:#x}",
+            s.leg,
+            s.t_heel_strike_ns / 1_000_000,
+            s.t_toe_off_ns / 1_000_000,
+            s.quality
+        );
+    }
+    assert!(
+        interrupted.iter().any(|s| s.leg == Leg::Right as u32),
+        "the right stance open at the kill: {got:#?}"
+    );
+    assert_eq!(
+        status["steps_interrupted"].as_u64(),
+        Some(interrupted.len() as u64),
+        "{status}"
+    );
+}

@@ -211,6 +211,11 @@ impl HotLoop {
             return;
         };
         let next = *next;
+        // The old session's open stances end here, published as interrupted (the publisher
+        // that restarted with the new subject cut them short), before its counters move on.
+        for step in self.pipeline.end_session().iter().flatten() {
+            self.send_step(step);
+        }
         let mut pipeline = next.pipeline;
         pipeline.continue_from(&self.pipeline);
         // The old pipeline is freed here, in a pause: no frame waits on it.
@@ -218,6 +223,15 @@ impl HotLoop {
         self.counters
             .subject_session_id
             .store(next.session_id, std::sync::atomic::Ordering::Release);
+        self.publish_counters();
+    }
+
+    fn send_step(&mut self, step: &StepEvent) {
+        if alloc_count::in_ipc_scope(|| self.steps.send(*step)).is_ok() {
+            self.steps_out += 1;
+        } else {
+            SharedCounters::bump(&self.counters.publish_errors);
+        }
     }
 
     fn termination_requested(&self) -> bool {
@@ -440,11 +454,7 @@ impl HotLoop {
         // its allocations are iceoryx2's, not the pipeline's.
         alloc_count::in_ipc_scope(|| self.knee_load.notify());
         for step in output.steps.iter().flatten() {
-            if alloc_count::in_ipc_scope(|| self.steps.send(*step)).is_ok() {
-                self.steps_out += 1;
-            } else {
-                SharedCounters::bump(&self.counters.publish_errors);
-            }
+            self.send_step(step);
         }
         // A wait for a late pose is latency, but not the solvers' lateness.
         if latency_ns - (t_ready_ns - t_received_ns) > self.budget_ns {

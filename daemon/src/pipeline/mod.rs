@@ -343,6 +343,16 @@ impl Pipeline {
         &self.geometry
     }
 
+    /// Ends the session: every open stance comes back with `step_interrupted` (counted), as a
+    /// restart of the plate stream ends it. genud calls this on the old pipeline before a new
+    /// session's takes over, so a stance a publisher's restart cut short is published, not
+    /// dropped with the pipeline.
+    pub fn end_session(&mut self) -> [Option<StepEvent>; 2] {
+        let mut steps = [None, None];
+        self.interrupt_stances(&mut steps, true);
+        steps
+    }
+
     /// Takes over `previous`'s counters and step numbering: a pipeline built for a new
     /// session's subject continues the old one's totals, so genud's status and step indices
     /// run on across sessions. Nothing else carries over; the new session starts clean.
