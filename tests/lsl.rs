@@ -645,3 +645,31 @@ fn lsl_in_with_every_stream_none_is_an_error() {
     let text = String::from_utf8_lossy(&out.stderr);
     assert!(text.contains("nothing to bridge"), "{text}");
 }
+
+/// The long options a `--help` text lists.
+fn options(help: &[u8]) -> std::collections::BTreeSet<String> {
+    let text = String::from_utf8_lossy(help);
+    text.split(|c: char| !(c.is_ascii_alphanumeric() || c == '-'))
+        .filter(|w| w.starts_with("--") && w.len() > 2 && *w != "--help")
+        .map(str::to_string)
+        .collect()
+}
+
+#[test]
+fn genu_lsl_help_needs_no_python_and_declares_what_the_bridge_takes() {
+    for sub in ["in", "out", "play"] {
+        let rust = std::process::Command::new(util::bin("genu"))
+            .args(["lsl", sub, "--help"])
+            .env("GENU_PYTHON", "/nonexistent/python")
+            .output()
+            .unwrap();
+        assert!(
+            rust.status.success(),
+            "{}",
+            String::from_utf8_lossy(&rust.stderr)
+        );
+        let py = python().output(&["-m", "genu.lsl", sub, "--help"]);
+        assert!(py.status.success());
+        assert_eq!(options(&rust.stdout), options(&py.stdout), "genu lsl {sub}");
+    }
+}

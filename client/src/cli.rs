@@ -535,17 +535,81 @@ pub struct StatusArgs {
     pub prefix: String,
 }
 
+/// `genu lsl`'s command line, declared here as well as in the Python package's
+/// `genu.lsl.__main__` so that `--help` and mistakes need no Python; the words themselves
+/// go on to `python -m genu.lsl` as typed. `tests/lsl.rs` checks the two declare the same
+/// options.
 #[derive(Debug, Args)]
-#[command(disable_help_flag = true)]
 pub struct LslArgs {
-    /// `in`, `out` or `play` and their options, passed to `python -m genu.lsl` (run by
-    /// `$GENU_PYTHON`, default `python3`); `genu lsl --help` lists them.
-    #[arg(
-        trailing_var_arg = true,
-        allow_hyphen_values = true,
-        value_name = "ARGS"
-    )]
-    pub args: Vec<String>,
+    #[command(subcommand)]
+    pub command: LslCommand,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum LslCommand {
+    /// LSL mocap, force and EMG streams → P/markers, P/force_plates, P/emg.
+    In(LslInArgs),
+    /// P/knee_load and P/steps → LSL KneeLoad and KneeSteps.
+    Out(LslOutArgs),
+    /// A replay's P/markers and P/force_plates → LSL Mocap and Force, in real time.
+    Play(LslPlayArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct LslInArgs {
+    /// genu domain prefix.
+    #[arg(long, value_name = "P", default_value = DEFAULT_PREFIX)]
+    pub prefix: String,
+    /// The marker stream: name=…, type=…, source_id=… or a name; 'none' for no markers.
+    #[arg(long, value_name = "QUERY", default_value = "type=Mocap")]
+    pub markers: String,
+    /// The force stream, as --markers; 'none' for no plates.
+    #[arg(long, value_name = "QUERY", default_value = "type=Force")]
+    pub forces: String,
+    /// The EMG stream (float32 or double64 channels), as --markers, e.g. type=EMG.
+    #[arg(long, value_name = "QUERY", default_value = "none")]
+    pub emg: String,
+    /// The EMG channels to publish, by label, in genud's [emg.muscles] (alphabetical) order
+    /// (default: every channel in the stream's order).
+    #[arg(long, value_name = "A,B,…")]
+    pub emg_channels: Option<String>,
+    /// The lab's up axis in the streams (y: Motive's default); genu's lab is Z up.
+    #[arg(long, value_name = "z|y", default_value = "z")]
+    pub up: String,
+    /// Unit of marker channels that declare none (mm, cm, m).
+    #[arg(long, value_name = "UNIT")]
+    pub marker_unit: Option<String>,
+    /// Whom the streamed force acts on: plate or body (default: as the stream declares, else
+    /// plate).
+    #[arg(long, value_name = "plate|body")]
+    pub force_on: Option<String>,
+    /// For plates streamed as force and moment: the point, m in the lab, the moments are
+    /// about (repeat per plate).
+    #[arg(long, value_name = "K:X,Y,Z")]
+    pub plate_origin: Vec<String>,
+    /// Height of the plate surfaces in the lab, m (default 0: flush with the floor).
+    #[arg(long, value_name = "M", default_value_t = 0.0)]
+    pub surface_z_m: f64,
+}
+
+#[derive(Debug, Args)]
+pub struct LslOutArgs {
+    /// genu domain prefix.
+    #[arg(long, value_name = "P", default_value = DEFAULT_PREFIX)]
+    pub prefix: String,
+    /// KneeLoad's nominal rate, Hz (default: learnt from the first frames).
+    #[arg(long, value_name = "HZ", default_value_t = 0.0)]
+    pub rate: f64,
+}
+
+#[derive(Debug, Args)]
+pub struct LslPlayArgs {
+    /// genu domain prefix.
+    #[arg(long, value_name = "P", default_value = DEFAULT_PREFIX)]
+    pub prefix: String,
+    /// How long to wait for a consumer of each outlet before playing, s.
+    #[arg(long, value_name = "S", default_value_t = 60.0)]
+    pub consumers_timeout: f64,
 }
 
 #[derive(Debug, Args)]
