@@ -413,6 +413,11 @@ fn collect<T: genu_schemas::services::TopicPayload>(
     (a, b)
 }
 
+/// The lines that contain `text`.
+fn lines_with<'a>(lines: &'a [String], text: &str) -> Vec<&'a String> {
+    lines.iter().filter(|l| l.contains(text)).collect()
+}
+
 fn lsl_in(prefix: &str, source: &str) -> Watched {
     Watched::new(bridge(&[
         "in",
@@ -466,10 +471,7 @@ fn a_pose_and_a_plate_frame_with_one_lsl_stamp_get_one_monotonic_time_on_every_s
             (500, 50),
             "{said:#?}"
         );
-        let offsets: Vec<&String> = said
-            .iter()
-            .filter(|l| l.contains("shared by every input"))
-            .collect();
+        let offsets = lines_with(&said, "shared by every input");
         assert_eq!(offsets.len(), 1, "{said:#?}");
         // Marker sample j is plate sample 10 j's instant: the same ns, not a few ns apart.
         let plate_t: Vec<u64> = plates_got.iter().map(|f| f.t_ns).collect();
@@ -524,10 +526,7 @@ fn a_source_refused_paused_and_restarted_in_a_new_format_never_stops_the_bridge(
     );
 
     // The unreadable stream: refused once, never opened again.
-    let refused: Vec<&String> = said
-        .iter()
-        .filter(|l| l.contains("marker 'B' has no Z channel"))
-        .collect();
+    let refused = lines_with(&said, "marker 'B' has no Z channel");
     assert_eq!(refused.len(), 1, "{said:#?}");
     // Pauses are pauses: every seq in order, none skipped, and two pauses per stream.
     assert!(

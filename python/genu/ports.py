@@ -17,6 +17,8 @@ import dataclasses
 import importlib.metadata
 import os
 import re
+import signal
+import threading
 import time
 import weakref
 from typing import Optional, Union
@@ -56,6 +58,23 @@ _OPEN_RETRIES = 50
 _OPEN_RETRY_PAUSE_S = 0.020
 # Rust: every subscriber may hold two samples at once (`subscriber_max_borrowed_samples`).
 _MAX_BORROWED_SAMPLES = 2
+# Waits and sleeps look for SIGINT/SIGTERM at least this often: a signal that lands just
+# before a wait's syscall does not interrupt it, so a long wait would hold up the stop.
+_SIGNAL_SLICE_S = 0.02
+# Set for good once any session saw SIGINT or SIGTERM. iceoryx2 forgets a signal once asked
+# about it, so without this only the first look (of any session, or any port's wait) would
+# see it, and a loop on `interrupted()` could miss it.
+_terminated = False
+# Whether iceoryx2's SIGINT/SIGTERM capture is installed in this process (it is once, by the
+# first session's first look, and stays).
+_capturing = False
+
+
+def _note_termination(signum, frame) -> None:
+    """SIGINT/SIGTERM while the first session's node is being made, before iceoryx2
+    captures them: noted, so that session is interrupted from its start."""
+    global _terminated
+    _terminated = True
 
 
 @dataclasses.dataclass(frozen=True)
@@ -195,6 +214,12 @@ class Session:
             if handle_signals
             else iox2.SignalHandlingMode.Disabled
         )
+        global _capturing
+        if handle_signals and not _capturing and threading.current_thread() is threading.main_thread():
+            # A SIGTERM's default action in the middle of node creation would leave a
+            # half-made node in /dev/shm; until iceoryx2 captures the signals, Python notes them.
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                signal.signal(sig, _note_termination)
         try:
             self._node = (
                 iox2.NodeBuilder.new()
@@ -213,6 +238,7 @@ class Session:
             # iceoryx2 installs its SIGINT/SIGTERM handlers on the first wait, not at node
             # creation; until then a SIGTERM would kill the process and leave its files.
             self.interrupted()
+            _capturing = True
         _open_sessions.add(self)
 
     def __enter__(self) -> "Session":
@@ -227,19 +253,34 @@ class Session:
         return self._node
 
     def interrupted(self) -> bool:
-        """True once SIGINT or SIGTERM arrived (with ``handle_signals``)."""
+        """True once SIGINT or SIGTERM arrived (with ``handle_signals``), and from then on."""
+        global _terminated
+        node = self._require_open()
+        if _terminated:
+            return True
         try:
-            self._require_open().wait(iox2.Duration.from_secs_f64(0.0))
+            node.wait(iox2.Duration.from_secs_f64(0.0))
             return False
         except iox2.NodeWaitFailure:
+            _terminated = True
             return True
 
     def sleep(self, seconds: float) -> None:
-        """Sleeps ``seconds``; raises ``Interrupted`` on SIGINT/SIGTERM."""
-        try:
-            self._require_open().wait(_seconds(seconds))
-        except iox2.NodeWaitFailure:
-            raise Interrupted("interrupted by SIGINT or SIGTERM") from None
+        """Sleeps ``seconds``; raises ``Interrupted`` on SIGINT/SIGTERM, within
+        ``_SIGNAL_SLICE_S`` of it."""
+        _seconds(seconds)
+        deadline = time.monotonic() + float(seconds)
+        while True:
+            if self.interrupted():
+                raise Interrupted("interrupted by SIGINT or SIGTERM")
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return
+            try:
+                self._node.wait(_seconds(min(left, _SIGNAL_SLICE_S)))
+            except iox2.NodeWaitFailure:
+                global _terminated
+                _terminated = True
 
     def subscriber(
         self, which: TopicLike, buffer: Optional[int] = None, history: int = 0
@@ -378,19 +419,26 @@ class Subscriber:
     def wait(self, timeout_s: float) -> bool:
         """Sleeps until a publisher notifies or ``timeout_s`` passes; returns at once when
         samples are queued. True when samples are queued afterwards. Raises ``Interrupted``
-        when SIGINT/SIGTERM cut the wait short."""
+        on SIGINT/SIGTERM, within ``_SIGNAL_SLICE_S`` of it (the wait goes in slices)."""
         sub, listener = self._ports()
-        if sub.has_samples():
-            # Consume the wake-ups of what is queued, so the next wait sleeps.
-            listener.try_wait()
-            return True
-        try:
-            listener.timed_wait(_seconds(timeout_s))
-        except iox2.ListenerWaitError as e:
-            if "Interrupt" in str(e):
-                raise Interrupted("interrupted by SIGINT or SIGTERM") from None
-            raise OpenError(f"waiting on {self.topic.leaf!r} failed: {e}") from None
-        return bool(sub.has_samples())
+        deadline = time.monotonic() + _seconds(timeout_s).as_secs_f64()
+        while True:
+            if sub.has_samples():
+                # Consume the wake-ups of what is queued, so the next wait sleeps.
+                listener.try_wait()
+                return True
+            if self.session.interrupted():
+                raise Interrupted("interrupted by SIGINT or SIGTERM")
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return False
+            try:
+                listener.timed_wait(_seconds(min(left, _SIGNAL_SLICE_S)))
+            except iox2.ListenerWaitError as e:
+                # Any signal cuts the wait short; whether it was SIGINT/SIGTERM is the
+                # session's to say, on the next turn.
+                if "Interrupt" not in str(e):
+                    raise OpenError(f"waiting on {self.topic.leaf!r} failed: {e}") from None
 
     def next(self, timeout_s: float):
         """The next sample within ``timeout_s`` seconds, or None."""

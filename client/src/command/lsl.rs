@@ -7,11 +7,23 @@
 //! then go on unchanged.
 
 use std::os::unix::process::CommandExt;
-use std::process::{Command, Stdio};
+use std::process::Command;
 
 use anyhow::bail;
 
 use crate::cli::LslArgs;
+
+/// `python -m genu.lsl`, with SIGINT's default action until the bridge captures it (Python
+/// would raise KeyboardInterrupt), after checking that the package and pylsl import.
+const LAUNCH: &str = "import signal, sys\n\
+signal.signal(signal.SIGINT, signal.SIG_DFL)\n\
+try:\n    import genu.lsl, pylsl\n\
+except ImportError as e:\n    \
+sys.exit(f'genu: genu lsl runs the Python package: {sys.executable} cannot import genu.lsl and \
+pylsl ({e}); install them with `{sys.executable} -m pip install ./python pylsl` from the \
+repository, or set GENU_PYTHON to an interpreter that has them')\n\
+import runpy\n\
+runpy.run_module('genu.lsl', run_name='__main__', alter_sys=True)\n";
 
 /// The interpreter the bridges run under.
 pub fn python() -> String {
@@ -25,28 +37,15 @@ pub fn run(_parsed: LslArgs) -> anyhow::Result<()> {
         .skip_while(|a| a != "lsl")
         .skip(1)
         .collect();
-    // Checked first, so a missing package is one line that says what to install, not a
-    // Python traceback.
-    let check = Command::new(&python)
-        .args(["-c", "import genu.lsl, pylsl"])
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .status();
-    match check {
-        Ok(s) if s.success() => {}
-        Ok(_) => bail!(
-            "genu lsl runs the Python package: {python} cannot import genu.lsl and pylsl; \
-             install them with `{python} -m pip install ./python pylsl` from the repository, \
-             or set GENU_PYTHON to an interpreter that has them"
-        ),
-        Err(e) => bail!(
-            "genu lsl runs the Python package, but {python:?} cannot be started ({e}); \
-             set GENU_PYTHON to a Python 3 interpreter with ./python and pylsl installed"
-        ),
-    }
+    // One interpreter start, which checks the imports itself (a missing package is one line
+    // that says what to install, not a traceback): a separate check took a second in which
+    // this process sat waiting and a SIGTERM did not end the bridge.
     let err = Command::new(&python)
-        .args(["-m", "genu.lsl"])
+        .args(["-c", LAUNCH])
         .args(&args)
         .exec();
-    bail!("cannot run {python} -m genu.lsl: {err}")
+    bail!(
+        "genu lsl runs the Python package, but {python:?} cannot be started ({err}); \
+         set GENU_PYTHON to a Python 3 interpreter with ./python and pylsl installed"
+    )
 }

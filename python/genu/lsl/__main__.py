@@ -4,12 +4,24 @@
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 import time
 
+# Until a session captures SIGINT, Ctrl-C ends the bridge quietly, not with a traceback.
+signal.signal(signal.SIGINT, signal.SIG_DFL)
+
 from ..errors import GenuError, Interrupted
 from ..ports import DEFAULT_PREFIX, Session
+
+# Imported before any session exists: loading liblsl takes about a second, and a signal in
+# that time should end the bridge at once (SIGINT's and SIGTERM's default), not be captured
+# and acted on only after it.
+from .bridge_in import EmgInput, ForceInput, MarkerInput, Stream
+from .bridge_out import KneeLoadOutput
 from .clock import local_minus_monotonic_s
+from .play import Player
+from .sources import Ports, Resolver, Source
 from .streams import log
 
 
@@ -61,8 +73,6 @@ def _parser() -> argparse.ArgumentParser:
 
 def _builders(a, ports, offset_s: float) -> dict:
     """Per wanted stream, how to make its input from an opened inlet."""
-    from .bridge_in import EmgInput, ForceInput, MarkerInput, Stream
-
     def stream(inlet, info, carried):
         return Stream(inlet, info, offset_s, carried)
 
@@ -76,8 +86,6 @@ def _builders(a, ports, offset_s: float) -> dict:
 
 
 def _run_in(session: Session, a) -> list:
-    from .sources import Ports, Resolver, Source
-
     # One offset for every input: plates and poses with the same LSL stamp get the same ns.
     offset_s = local_minus_monotonic_s()
     log(f"in: LSL clock − CLOCK_MONOTONIC {offset_s * 1e6:+.1f} µs, shared by every input")
@@ -110,16 +118,12 @@ def main(argv=None) -> int:
                 if a.command == "in":
                     parts = _run_in(session, a)
                 elif a.command == "out":
-                    from .bridge_out import KneeLoadOutput
-
                     out = KneeLoadOutput(session, rate_hz=a.rate)
                     parts = [out]
                     log(f"out: P/knee_load and P/steps of {a.prefix} → LSL")
                     while not session.interrupted():
                         out.poll()
                 else:
-                    from .play import Player
-
                     player = Player(session)
                     parts = [player]
                     log(f"play: collecting P/markers and P/force_plates of {a.prefix}")

@@ -168,12 +168,16 @@ class Player:
             force = self._force_outlet(estimate_rate_hz([f.t_ns for f in self.plate_frames]), count)
             outlets.append(force)
             items += [(f.t_ns, 1, force, self._plate_values(f, count)) for f in self.plate_frames]
-        for o in outlets:
-            if not o.wait_for_consumers(consumers_timeout_s):
+        deadline = time.monotonic() + consumers_timeout_s
+        # Looked at in short sleeps, not liblsl's blocking wait, so a SIGTERM ends it at once.
+        while not all(o.have_consumers() for o in outlets):
+            if time.monotonic() > deadline:
                 log(f"play: no consumer within {consumers_timeout_s:g} s; playing anyway")
+                break
+            self.session.sleep(0.02)
         # A consumer that has just connected is still setting up (its clock, its other
         # streams): in a lab the streams would long be flowing, so play after a lead-in.
-        time.sleep(LEAD_IN_S)
+        self.session.sleep(LEAD_IN_S)
         # In time order; at equal times the pose first, as a camera frame precedes the
         # plate samples it is paired with.
         items.sort(key=lambda it: (it[0], it[1]))
