@@ -2,44 +2,50 @@
 //! support costs the Rust build nothing: liblsl comes with `pylsl`, not with a C++ build.
 //! The interpreter is `$GENU_PYTHON` (default `python3`); it must have the repository's
 //! `python/` package with `pylsl` installed. The bridge replaces this process, so signals and
-//! the exit status are the bridge's own.
+//! the exit status are the bridge's own. The command line is parsed here first (clap, from
+//! `cli::LslArgs`), so `--help` and a mistyped option need no Python; the words after `lsl`
+//! then go on unchanged.
 
 use std::os::unix::process::CommandExt;
-use std::process::{Command, Stdio};
+use std::process::Command;
 
 use anyhow::bail;
 
 use crate::cli::LslArgs;
+
+/// `python -m genu.lsl`, with SIGINT's default action until the bridge captures it (Python
+/// would raise KeyboardInterrupt), after checking that the package and pylsl import.
+const LAUNCH: &str = "import signal, sys\n\
+signal.signal(signal.SIGINT, signal.SIG_DFL)\n\
+try:\n    import genu.lsl, pylsl\n\
+except ImportError as e:\n    \
+sys.exit(f'genu: genu lsl runs the Python package: {sys.executable} cannot import genu.lsl and \
+pylsl ({e}); install them with `{sys.executable} -m pip install ./python pylsl` from the \
+repository, or set GENU_PYTHON to an interpreter that has them')\n\
+import runpy\n\
+runpy.run_module('genu.lsl', run_name='__main__', alter_sys=True)\n";
 
 /// The interpreter the bridges run under.
 pub fn python() -> String {
     std::env::var("GENU_PYTHON").unwrap_or_else(|_| "python3".to_string())
 }
 
-pub fn run(args: LslArgs) -> anyhow::Result<()> {
+pub fn run(_parsed: LslArgs) -> anyhow::Result<()> {
     let python = python();
-    // Checked first, so a missing package is one line that says what to install, not a
-    // Python traceback.
-    let check = Command::new(&python)
-        .args(["-c", "import genu.lsl, pylsl"])
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .status();
-    match check {
-        Ok(s) if s.success() => {}
-        Ok(_) => bail!(
-            "genu lsl runs the Python package: {python} cannot import genu.lsl and pylsl; \
-             install them with `{python} -m pip install ./python pylsl` from the repository, \
-             or set GENU_PYTHON to an interpreter that has them"
-        ),
-        Err(e) => bail!(
-            "genu lsl runs the Python package, but {python:?} cannot be started ({e}); \
-             set GENU_PYTHON to a Python 3 interpreter with ./python and pylsl installed"
-        ),
-    }
+    // The words after `lsl`, as typed: Python parses them again, with the same rules.
+    let args: Vec<String> = std::env::args()
+        .skip_while(|a| a != "lsl")
+        .skip(1)
+        .collect();
+    // One interpreter start, which checks the imports itself (a missing package is one line
+    // that says what to install, not a traceback): a separate check took a second in which
+    // this process sat waiting and a SIGTERM did not end the bridge.
     let err = Command::new(&python)
-        .args(["-m", "genu.lsl"])
-        .args(&args.args)
+        .args(["-c", LAUNCH])
+        .args(&args)
         .exec();
-    bail!("cannot run {python} -m genu.lsl: {err}")
+    bail!(
+        "genu lsl runs the Python package, but {python:?} cannot be started ({err}); \
+         set GENU_PYTHON to a Python 3 interpreter with ./python and pylsl installed"
+    )
 }
