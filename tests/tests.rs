@@ -899,8 +899,20 @@ fn two_subjects_back_to_back_each_get_their_own_body_weight() {
 
     // The recording's steps split into the two sessions by their body weight, each equal to
     // the offline analysis of its trial, %BW included.
-    let live = Csv::read(&steps);
+    let mut live = Csv::read(&steps);
     let bw_col = live.col("body_weight_n");
+    // The first trial's stance still open when the second session takes over is published
+    // `step_interrupted` (an offline analysis, at its recording's end, has no such step).
+    let interrupted = |r: &Vec<String>| {
+        r[live.col("quality")].parse::<u32>().unwrap() & flags::STEP_INTERRUPTED != 0
+    };
+    let (cut, kept): (Vec<_>, Vec<_>) = live.rows.iter().cloned().partition(interrupted);
+    assert!(cut.len() <= 2, "{cut:?}");
+    for r in &cut {
+        let bw: f64 = r[bw_col].parse().unwrap();
+        assert!((bw - trials[0].1 * 9.80665).abs() < 0.01, "{r:?}");
+    }
+    live.rows = kept;
     let mut start = 0;
     for (k, (trial, mass_kg)) in trials.iter().enumerate() {
         let off = util::analyze_steps(trial, &config, &tmp.path(&format!("offline{k}")));

@@ -25,7 +25,7 @@ fn write_session(dir: &std::path::Path) -> (PathBuf, PathBuf) {
         for leg in ["right", "left"] {
             let peak = if k < 5 { 1000.0 + k as f64 } else { 800.0 };
             steps.push_str(&format!(
-                "{leg},{k},{t:.6},{:.6},{peak:.3},0,{peak:.3},0,30,20,400,{:.3},0,700.00,0,0\n",
+                "{leg},{k},{t:.6},{:.6},{peak:.3},0,{peak:.3},0,30,20,400,{:.3},0,700.00,0,0,0\n",
                 t + 0.6,
                 2.0 * peak
             ));
@@ -99,7 +99,7 @@ fn genu_report_names_the_bad_file_and_line() {
     std::fs::write(
         &steps,
         format!(
-            "{STEP_COLUMNS}\nright,0,0,0.6,1000,0,1000,0,30,20,400,2000,0,700,0,0\nright,1,x\n"
+            "{STEP_COLUMNS}\nright,0,0,0.6,1000,0,1000,0,30,20,400,2000,0,700,0,0,0\nright,1,x\n"
         ),
     )
     .unwrap();
