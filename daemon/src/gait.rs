@@ -607,6 +607,19 @@ mod tests {
         assert_eq!(s.quality, flags::RESERVES_USED);
     }
 
+    /// A stance frame at `ms` with a total force of 1.5 × `medial_n`.
+    fn sample_at(ms: u64, medial_n: f64, vertical_grf_n: f64, quality: u32) -> StanceSample {
+        StanceSample {
+            t_ns: ms * 1_000_000,
+            medial_n,
+            total_n: 1.5 * medial_n,
+            kam_nm: 0.0,
+            kfm_nm: 0.0,
+            vertical_grf_n,
+            quality,
+        }
+    }
+
     /// A 600-ms double-hump stance at 1 kHz (peaks at 150 and 450 ms) whose frames in
     /// `fallback_ms` were solved by a fallback.
     fn stance_with_fallbacks(fallback_ms: &[u64]) -> StepEvent {
@@ -615,19 +628,12 @@ mod tests {
         for ms in 0..600u64 {
             let hump = |c: f64| 1000.0 * (-((ms as f64 - c) / 60.0).powi(2)).exp();
             let medial_n = hump(150.0) + 0.9 * hump(450.0);
-            acc.add(StanceSample {
-                t_ns: ms * 1_000_000,
-                medial_n,
-                total_n: 1.5 * medial_n,
-                kam_nm: 0.0,
-                kfm_nm: 0.0,
-                vertical_grf_n: 0.0,
-                quality: if fallback_ms.contains(&ms) {
-                    flags::SOLVER_FALLBACK
-                } else {
-                    0
-                },
-            });
+            let quality = if fallback_ms.contains(&ms) {
+                flags::SOLVER_FALLBACK
+            } else {
+                0
+            };
+            acc.add(sample_at(ms, medial_n, 0.0, quality));
         }
         acc.toe_off(600_000_000).unwrap()
     }
@@ -693,15 +699,7 @@ mod tests {
             let hump = |c: f64, w: f64| (-((t - c) / w).powi(2)).exp();
             let medial_n = 300.0 * hump(15.0, 8.0) + 1000.0 * hump(150.0, 60.0);
             let vertical_grf_n = 700.0 * (0.4 * hump(15.0, 8.0) + 1.1 * hump(150.0, 60.0));
-            acc.add(StanceSample {
-                t_ns: ms * 1_000_000,
-                medial_n,
-                total_n: 1.5 * medial_n,
-                kam_nm: 0.0,
-                kfm_nm: 0.0,
-                vertical_grf_n,
-                quality: 0,
-            });
+            acc.add(sample_at(ms, medial_n, vertical_grf_n, 0));
             events.extend(acc.take_first_peak().map(|e| (ms, e)));
         }
         let step = acc.toe_off(600_000_000).unwrap();

@@ -25,7 +25,9 @@ use genu_schemas::ports::{Inbox, IpcError, Session};
 use genu_schemas::services::Topic;
 use genu_schemas::{DaemonStatus, KneeLoadFrame};
 
-use super::bench_procs::{Spawned, last_status_of, parse_replay, rss_kb, start_genud};
+use super::bench_procs::{
+    BenchSession, Spawned, last_status_of, parse_replay, rss_kb, start_genud,
+};
 use crate::cli::{BenchIpcArgs, BenchIpcSubscriberArgs};
 
 /// The whole result, as `--json` prints it.
@@ -121,16 +123,13 @@ fn start_subscriber(
 
 pub fn run(args: BenchIpcArgs) -> anyhow::Result<()> {
     check(&args)?;
-    let prefix = args
-        .prefix
-        .clone()
-        .unwrap_or_else(|| format!("genu-bench-ipc-{}", std::process::id()));
-    let genud_bin = super::demo::genud_path()?;
-    let genu_bin = std::env::current_exe().context("cannot find the genu binary's path")?;
-    let session = Session::open(&prefix, "genu-bench-ipc")?;
-    let status = session
-        .inbox::<DaemonStatus>(4, 1)
-        .context("cannot subscribe to status")?;
+    let BenchSession {
+        prefix,
+        genud_bin,
+        genu_bin,
+        session,
+        status,
+    } = BenchSession::open(args.prefix.as_deref(), "genu-bench-ipc")?;
 
     let (wait, config) = (args.wait.name(), args.config.as_deref());
     let mut genud = start_genud(&genud_bin, &prefix, wait, config, &session, &status)?;

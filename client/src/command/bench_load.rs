@@ -25,7 +25,7 @@ use genu_schemas::ports::{Inbox, IpcError, Session};
 use genu_schemas::services::Topic;
 use genu_schemas::{DaemonStatus, KneeLoadFrame, StepEvent};
 
-use super::bench_procs::{Spawned, last_status_of, parse_replay, start_genud};
+use super::bench_procs::{BenchSession, Spawned, last_status_of, parse_replay, start_genud};
 use crate::cli::BenchLoadArgs;
 
 /// The whole result, as `--json` prints it.
@@ -63,16 +63,13 @@ pub fn run(args: BenchLoadArgs) -> anyhow::Result<()> {
     if !(2..=10_000).contains(&args.steps) {
         bail!("--steps must be 2–10000, got {}", args.steps);
     }
-    let prefix = args
-        .prefix
-        .clone()
-        .unwrap_or_else(|| format!("genu-bench-load-{}", std::process::id()));
-    let genud_bin = super::demo::genud_path()?;
-    let genu_bin = std::env::current_exe().context("cannot find the genu binary's path")?;
-    let session = Session::open(&prefix, "genu-bench-load")?;
-    let status = session
-        .inbox::<DaemonStatus>(4, 1)
-        .context("cannot subscribe to status")?;
+    let BenchSession {
+        prefix,
+        genud_bin,
+        genu_bin,
+        session,
+        status,
+    } = BenchSession::open(args.prefix.as_deref(), "genu-bench-load")?;
     let frames = session.inbox::<KneeLoadFrame>(Topic::KneeLoad.qos().max_buffer, 0)?;
     let steps = session.inbox::<StepEvent>(Topic::Steps.qos().max_buffer, 0)?;
 

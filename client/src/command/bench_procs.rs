@@ -2,7 +2,7 @@
 //! a child that is stopped if the bench ends early, genud started and heard from, its last
 //! status, and what `genu replay` says it sent.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -10,6 +10,37 @@ use anyhow::{Context, bail};
 
 use genu_schemas::DaemonStatus;
 use genu_schemas::ports::{Inbox, Session};
+
+/// What a whole-system bench works with: its domain prefix (a private one per run unless
+/// given), both binaries, its own node, and genud's status.
+pub struct BenchSession {
+    pub prefix: String,
+    pub genud_bin: PathBuf,
+    pub genu_bin: PathBuf,
+    pub session: Session,
+    pub status: Inbox<DaemonStatus>,
+}
+
+impl BenchSession {
+    /// Opens the bench `name` ("genu-bench-ipc") on `prefix`, else on `name-<pid>`.
+    pub fn open(prefix: Option<&str>, name: &str) -> anyhow::Result<BenchSession> {
+        let prefix =
+            prefix.map_or_else(|| format!("{name}-{}", std::process::id()), str::to_string);
+        let genud_bin = super::demo::genud_path()?;
+        let genu_bin = std::env::current_exe().context("cannot find the genu binary's path")?;
+        let session = Session::open(&prefix, name)?;
+        let status = session
+            .inbox::<DaemonStatus>(4, 1)
+            .context("cannot subscribe to status")?;
+        Ok(BenchSession {
+            prefix,
+            genud_bin,
+            genu_bin,
+            session,
+            status,
+        })
+    }
+}
 
 /// A child process that is stopped (SIGTERM, then SIGKILL) if the bench ends early.
 pub struct Spawned {
