@@ -26,7 +26,7 @@ use genu_schemas::services::Topic;
 use genu_schemas::{DaemonStatus, KneeLoadFrame};
 
 use super::bench_procs::{
-    BenchSession, Spawned, last_status_of, parse_replay, rss_kb, start_genud,
+    BenchSession, Spawned, last_status_of, parse_replay, print_report, rss_kb, start_genud,
 };
 use crate::cli::{BenchIpcArgs, BenchIpcSubscriberArgs};
 
@@ -188,13 +188,7 @@ pub fn run(args: BenchIpcArgs) -> anyhow::Result<()> {
         rss_max_kb: watched.rss_max_kb,
         per_subscriber,
     };
-    let mut stdout = std::io::stdout().lock();
-    if args.json {
-        writeln!(stdout, "{}", serde_json::to_string(&report)?)?;
-    } else {
-        print_table(&mut stdout, &report)?;
-    }
-    Ok(())
+    print_report(args.json, &report, print_table)
 }
 
 /// The subscriber processes: the first with a recorder's queue, the others a display's.

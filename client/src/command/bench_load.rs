@@ -25,7 +25,9 @@ use genu_schemas::ports::{Inbox, IpcError, Session};
 use genu_schemas::services::Topic;
 use genu_schemas::{DaemonStatus, KneeLoadFrame, StepEvent};
 
-use super::bench_procs::{BenchSession, Spawned, last_status_of, parse_replay, start_genud};
+use super::bench_procs::{
+    BenchSession, Spawned, last_status_of, parse_replay, print_report, start_genud,
+};
 use crate::cli::BenchLoadArgs;
 
 /// The whole result, as `--json` prints it.
@@ -109,13 +111,7 @@ pub fn run(args: BenchLoadArgs) -> anyhow::Result<()> {
     genud.terminate();
     genud.wait(Duration::from_secs(10))?;
     let report = report(&args, &seen, &daemon);
-    let mut stdout = std::io::stdout().lock();
-    if args.json {
-        writeln!(stdout, "{}", serde_json::to_string(&report)?)?;
-    } else {
-        print_table(&mut stdout, &report)?;
-    }
-    Ok(())
+    print_report(args.json, &report, print_table)
 }
 
 /// `genu screen` on a free port of this machine, and the page's address from its first line.

@@ -171,3 +171,19 @@ pub fn parse_replay(stderr: &str) -> anyhow::Result<(u64, f64)> {
         .unwrap_or(f64::NAN);
     Ok((sent, late))
 }
+
+/// Prints a bench's `report`: one JSON object on a line with `--json`, else as `table` draws it.
+pub fn print_report<R: serde::Serialize>(
+    json: bool,
+    report: &R,
+    table: fn(&mut std::io::StdoutLock<'static>, &R) -> std::io::Result<()>,
+) -> anyhow::Result<()> {
+    use std::io::Write;
+    let mut stdout = std::io::stdout().lock();
+    if json {
+        writeln!(stdout, "{}", serde_json::to_string(report)?)?;
+    } else {
+        table(&mut stdout, report)?;
+    }
+    Ok(())
+}
