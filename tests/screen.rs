@@ -405,3 +405,91 @@ fn the_patient_screen_shows_thrust_steps_on_target_and_follows_the_daemon() {
         shots.display()
     );
 }
+
+/// CLOCK_REALTIME − CLOCK_MONOTONIC, ns: maps the page's wall-clock times onto genu's clock.
+fn realtime_minus_monotonic_ns() -> i128 {
+    let read = |clock| {
+        let mut ts = libc::timespec {
+            tv_sec: 0,
+            tv_nsec: 0,
+        };
+        // SAFETY: `ts` is a valid, writable timespec and both clocks exist on Linux.
+        unsafe { libc::clock_gettime(clock, &mut ts) };
+        ts.tv_sec as i128 * 1_000_000_000 + ts.tv_nsec as i128
+    };
+    read(libc::CLOCK_REALTIME) - read(libc::CLOCK_MONOTONIC)
+}
+
+/// Each stance's first peak reaches the page while the foot is still down: drawn before its
+/// step's toe-off, with the value the step then has. Prints how long after the peak (on the
+/// plate clock, the synthetic publisher's acquisition stamps) the page drew it.
+#[test]
+fn the_first_peak_is_drawn_while_the_foot_is_down() {
+    use genu_schemas::ports::Session;
+    use genu_schemas::{FirstPeakEvent, StepEvent};
+
+    let d = Domain::new("early");
+    let tmp = TempDir::new("screen-early");
+    let config = tmp.path("genu.toml");
+    std::fs::write(&config, "[solver]\nbudget_us = 1000000\n").unwrap();
+    let genud = start_genud(&d, &["--config", config.to_str().unwrap()]);
+    let (screen, url) = start_screen(&d, "127.0.0.1:0", &["--baseline-steps", "2"]);
+    let browser = Browser::launch();
+    let page = browser.open(&url, (1280, 800));
+    let session = Session::open(&d.prefix, "early-test").unwrap();
+    let early = session.inbox::<FirstPeakEvent>(64, 0).unwrap();
+    let steps = session.inbox::<StepEvent>(64, 0).unwrap();
+    let walk = d.genu(&["replay", "--synthetic", "--steps", "16"]);
+    let (mut peaks, mut stepped) = (Vec::new(), Vec::new());
+    let until = Instant::now() + Duration::from_secs(60);
+    while stepped.len() < 16 && Instant::now() < until {
+        let _ = steps.wait(Duration::from_millis(50));
+        while let Some(e) = early.try_next().unwrap() {
+            peaks.push(e);
+        }
+        while let Some(s) = steps.try_next().unwrap() {
+            stepped.push(s);
+        }
+    }
+    assert!(walk.wait_output(Duration::from_secs(30)).status.success());
+    let shown = page.eval("window.genuEarlyShownAt").unwrap();
+    let offset_ns = realtime_minus_monotonic_ns();
+    let mut after_peak_ms = Vec::new();
+    for (key, at_ms) in shown.as_object().unwrap() {
+        let mut it = key.split(' ');
+        let leg = if it.next() == Some("left") { 1 } else { 0 };
+        let index: u64 = it.next().unwrap().parse().unwrap();
+        let e = peaks
+            .iter()
+            .find(|e| e.leg == leg && e.step_index == index)
+            .unwrap_or_else(|| panic!("the page drew {key}, which genud never published"));
+        let s = stepped
+            .iter()
+            .find(|s| s.leg == leg && s.step_index == index)
+            .unwrap_or_else(|| panic!("{key} never stepped"));
+        let drawn_ns = (at_ms.as_f64().unwrap() * 1e6) as i128 - offset_ns;
+        assert!(
+            drawn_ns < s.t_toe_off_ns as i128,
+            "{key} drawn after its toe-off"
+        );
+        assert_eq!(e.peak1_medial_n, s.peak1_medial_n, "{key}");
+        after_peak_ms.push((drawn_ns - e.t_peak1_ns as i128) as f64 * 1e-6);
+    }
+    after_peak_ms.sort_by(f64::total_cmp);
+    eprintln!(
+        "first peak → drawn, ms, {} stances: {after_peak_ms:.0?}",
+        after_peak_ms.len()
+    );
+    // Two baseline steps per leg, then every stance is shown early.
+    assert!(
+        after_peak_ms.len() >= 8,
+        "{} shown early",
+        after_peak_ms.len()
+    );
+    drop(page);
+    drop(browser);
+    screen.stop();
+    genud.stop();
+    drop((early, steps, session));
+    d.assert_clean();
+}

@@ -666,7 +666,8 @@ fn feedback_puts_thrust_steps_on_target_and_normal_steps_off_it() {
     let scored = |thrust: bool| -> (usize, usize) {
         let verdicts: Vec<bool> = text
             .lines()
-            .filter(|l| l.contains("% of baseline"))
+            // A stance's first peak, printed while the foot is down, comes again as its step.
+            .filter(|l| l.contains("% of baseline") && !l.contains("foot down"))
             .filter(|l| {
                 let index: u64 = l
                     .split('#')
@@ -690,6 +691,12 @@ fn feedback_puts_thrust_steps_on_target_and_normal_steps_off_it() {
     assert!(
         thrust_on * 2 > thrust,
         "thrust steps on target: {thrust_on}/{thrust}\n{text}"
+    );
+    // Scored stances' first peaks were printed while the foot was down, before their steps.
+    let early = text.lines().filter(|l| l.contains("foot down")).count();
+    assert!(
+        early >= (normal + thrust) / 2,
+        "{early} first peaks early\n{text}"
     );
     // The stance open when the first replay ended was interrupted and never scored.
     assert!(text.contains("step not scored (interrupted)"), "{text}");

@@ -15,10 +15,10 @@ use genu_client::feedback::scoring::{
     Exclusion, FeedbackState, StepFeedback, SubjectFile, Verdict,
 };
 use genu_client::live::console::{
-    self, Action, Connection, ConsoleView, LegsShown, RecentSteps, StepView,
+    self, Action, Connection, ConsoleView, EarlyPeak, LegsShown, RecentSteps, StepView,
 };
 use genu_schemas::ports::{IpcError, Session};
-use genu_schemas::{DaemonStatus, StepEvent, flags};
+use genu_schemas::{DaemonStatus, FirstPeakEvent, StepEvent, flags};
 use ratatui::crossterm::event::{self, Event, KeyCode, KeyEventKind, KeyModifiers};
 
 use super::displays::{self, StepsLog};
@@ -70,9 +70,14 @@ fn excluded_summary(state: &FeedbackState) -> String {
     format!("excluded steps: {}", excluded.join(", "))
 }
 
+/// How long the plain log waits for a step or a first peak before it looks again: a first
+/// peak is printed while the foot is down.
+const PLAIN_POLL: Duration = Duration::from_millis(20);
+
 fn run_plain(args: FeedbackArgs) -> anyhow::Result<()> {
     let session = Session::open(&args.live.prefix, "genu-feedback")?;
     let steps = session.inbox::<StepEvent>(16, 0)?;
+    let first_peaks = session.inbox::<FirstPeakEvent>(16, 0)?;
     let mut log = StepsLog::create(&args.live, "feedback")?;
     let (mut state, mut subject) = displays::initial_state(&args.live)?;
     let mut stdout = std::io::stdout().lock();
@@ -90,6 +95,11 @@ fn run_plain(args: FeedbackArgs) -> anyhow::Result<()> {
     )?;
     let started = Instant::now();
     loop {
+        while let Some(e) = first_peaks.try_next()? {
+            if let Some(early) = EarlyPeak::of(&state, &e) {
+                writeln!(stdout, "{}", early.text())?;
+            }
+        }
         while let Some(step) = steps.try_next()? {
             StepsLog::write(&mut log, &step)?;
             let had_baseline = *state.baseline();
@@ -107,7 +117,7 @@ fn run_plain(args: FeedbackArgs) -> anyhow::Result<()> {
         if done {
             break;
         }
-        match steps.wait(Duration::from_millis(100)) {
+        match steps.wait(PLAIN_POLL) {
             Ok(()) => {}
             Err(IpcError::Interrupted) => break,
             Err(e) => return Err(e.into()),
@@ -130,6 +140,8 @@ struct Console {
     message: Option<String>,
     /// `--steps-out`.
     log: Option<StepsLog>,
+    /// The newest stance's first peak while its step has not come.
+    early: Option<EarlyPeak>,
 }
 
 impl Console {
@@ -211,14 +223,16 @@ fn run_console(args: FeedbackArgs) -> anyhow::Result<()> {
         legs: LegsShown::Both,
         message,
         log: StepsLog::create(&args.live, "feedback")?,
+        early: None,
     };
+    let first_peaks = session.inbox::<FirstPeakEvent>(16, 0)?;
     // Raw mode and the alternate screen; ratatui's panic hook restores them on a panic.
     let mut terminal = ratatui::try_init().context("cannot set up the terminal")?;
     let result = console_loop(
         &mut console,
         &mut terminal,
         &session,
-        &steps,
+        (&steps, &first_peaks),
         &status,
         &args,
     );
@@ -235,7 +249,10 @@ fn console_loop(
     console: &mut Console,
     terminal: &mut ratatui::DefaultTerminal,
     session: &Session,
-    steps: &genu_schemas::ports::Inbox<StepEvent>,
+    (steps, first_peaks): (
+        &genu_schemas::ports::Inbox<StepEvent>,
+        &genu_schemas::ports::Inbox<FirstPeakEvent>,
+    ),
     status: &genu_schemas::ports::Inbox<DaemonStatus>,
     args: &FeedbackArgs,
 ) -> anyhow::Result<()> {
@@ -247,7 +264,16 @@ fn console_loop(
         while status.try_next()?.is_some() {
             last_status = Some(Instant::now());
         }
+        while let Some(e) = first_peaks.try_next()? {
+            console.early = EarlyPeak::of(&console.state, &e);
+        }
         while let Some(step) = steps.try_next()? {
+            if console
+                .early
+                .is_some_and(|e| e.leg as u32 == step.leg && e.step_index <= step.step_index)
+            {
+                console.early = None;
+            }
             StepsLog::write(&mut console.log, &step)?;
             last_step = Instant::now();
             let had_baseline = *console.state.baseline();
@@ -268,7 +294,8 @@ fn console_loop(
             connection,
             &args.live.prefix,
             console.message.clone(),
-        );
+        )
+        .with_early(console.early);
         terminal
             .draw(|f| console::draw(&view, f))
             .context("drawing the console")?;

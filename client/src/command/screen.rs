@@ -13,13 +13,14 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 
+use genu_client::feedback::scoring::SubjectFile;
 use genu_client::live::display::{Connection, LegsShown};
 use genu_client::live::screen::hub::Hub;
 use genu_client::live::screen::model::Screen;
 use genu_client::live::screen::server;
 use genu_schemas::ports::{IpcError, Session};
 use genu_schemas::services::Topic;
-use genu_schemas::{DaemonStatus, KneeLoadFrame, StepEvent};
+use genu_schemas::{DaemonStatus, FirstPeakEvent, KneeLoadFrame, StepEvent};
 
 use super::displays::{self, StepsLog};
 use crate::cli::{LegsArg, ScreenArgs};
@@ -85,6 +86,30 @@ fn print_serving(stdout: &mut impl Write, addr: SocketAddr, prefix: &str) -> std
     stdout.flush()
 }
 
+/// Scores `step` on the screen, and saves a baseline it completed to the subject file.
+fn take_step(
+    screen: &mut Screen,
+    step: &StepEvent,
+    subject: &mut Option<SubjectFile>,
+    args: &ScreenArgs,
+    stdout: &mut impl Write,
+) -> anyhow::Result<()> {
+    let had_baseline = *screen.feedback().baseline();
+    screen.on_step(step);
+    if let Some(path) = &args.live.subject
+        && *screen.feedback().baseline() != had_baseline
+    {
+        displays::save_subject(
+            path,
+            subject,
+            screen.feedback().baseline(),
+            Some(screen.baseline_stance()),
+        )?;
+        writeln!(stdout, "genu screen: baseline saved to {}", path.display())?;
+    }
+    Ok(())
+}
+
 pub fn run(args: ScreenArgs) -> anyhow::Result<()> {
     let listener = listen(args.listen)?;
     let addr = listener.local_addr().context("the listening address")?;
@@ -98,6 +123,7 @@ pub fn run(args: ScreenArgs) -> anyhow::Result<()> {
     let session = Session::open(&args.live.prefix, "genu-screen")?;
     let frames = session.inbox::<KneeLoadFrame>(FRAMES_BUFFER, 0)?;
     let steps = session.inbox::<StepEvent>(16, 0)?;
+    let first_peaks = session.inbox::<FirstPeakEvent>(16, 0)?;
     let status = session
         .inbox::<DaemonStatus>(4, 1)
         .context("cannot subscribe to status")?;
@@ -124,27 +150,21 @@ pub fn run(args: ScreenArgs) -> anyhow::Result<()> {
         while let Some(frame) = frames.try_next()? {
             screen.on_frame(&frame);
         }
+        // A first peak is shown at once: the foot is still down.
+        let mut early = false;
+        while let Some(e) = first_peaks.try_next()? {
+            screen.on_first_peak(&e);
+            early = true;
+        }
         while status.try_next()?.is_some() {
             last_status = Some(Instant::now());
         }
         for step in &arrived {
             StepsLog::write(&mut log, step)?;
             last_step = Instant::now();
-            let had_baseline = *screen.feedback().baseline();
-            screen.on_step(step);
-            if let Some(path) = &args.live.subject
-                && *screen.feedback().baseline() != had_baseline
-            {
-                displays::save_subject(
-                    path,
-                    &mut subject,
-                    screen.feedback().baseline(),
-                    Some(screen.baseline_stance()),
-                )?;
-                writeln!(stdout, "genu screen: baseline saved to {}", path.display())?;
-            }
+            take_step(&mut screen, step, &mut subject, &args, &mut stdout)?;
         }
-        if !arrived.is_empty() || last_view.is_none_or(|t| t.elapsed() >= VIEW_INTERVAL) {
+        if early || !arrived.is_empty() || last_view.is_none_or(|t| t.elapsed() >= VIEW_INTERVAL) {
             publish_view(
                 &mut screen,
                 &hub,

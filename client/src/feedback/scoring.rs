@@ -15,7 +15,7 @@ use std::collections::VecDeque;
 
 use serde::{Deserialize, Serialize};
 
-use genu_schemas::{Leg, StepEvent, flags};
+use genu_schemas::{FirstPeakEvent, Leg, StepEvent, flags};
 
 use crate::feedback::stance::STANCE_POINTS;
 
@@ -577,6 +577,24 @@ impl FeedbackState {
     /// True when `change_pct` reaches the target (in the target's direction).
     pub fn meets_target(&self, change_pct: f64) -> bool {
         reaches_target(self.target_change_pct, change_pct)
+    }
+
+    /// What a stance's early first peak reads as, before its step: its share of and change
+    /// against the leg's baseline, and whether it reaches the target. `None` unless the metric
+    /// is the first-peak medial force, the leg has a baseline, and nothing so far excludes the
+    /// stance. Nothing is counted: the step itself is scored at toe-off.
+    pub fn preview_first_peak(&self, e: &FirstPeakEvent) -> Option<(f64, f64, bool)> {
+        let leg = Leg::from_index(e.leg)?;
+        if self.metric != Metric::FirstPeak || Exclusion::of(e.quality).is_some() {
+            return None;
+        }
+        let baseline = self.baseline[leg.index()].get(self.metric)?;
+        let change_pct = 100.0 * (e.peak1_medial_n - baseline.mean) / baseline.mean;
+        Some((
+            100.0 * e.peak1_medial_n / baseline.mean,
+            change_pct,
+            self.meets_target(change_pct),
+        ))
     }
 
     /// Takes one step. `None` for a step of no known leg.

@@ -83,6 +83,57 @@ pub struct ConsoleView {
     pub prefix: String,
     /// The last thing the console has to say (saved, not saved, why).
     pub message: Option<String>,
+    /// A stance's first peak, scored while the foot is still down.
+    pub early: Option<EarlyPeak>,
+}
+
+/// A stance's first peak against the leg's baseline, before its step comes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EarlyPeak {
+    /// The leg.
+    pub leg: Leg,
+    /// The index its step will have.
+    pub step_index: u64,
+    /// The first-peak medial force, N.
+    pub value_n: f64,
+    /// Share of baseline, %.
+    pub pct_of_baseline: f64,
+    /// Change against baseline, %.
+    pub change_pct: f64,
+    /// Whether it reaches the target.
+    pub on_target: bool,
+}
+
+impl EarlyPeak {
+    /// `e` as `state` scores it early (`FeedbackState::preview_first_peak`), if it can.
+    pub fn of(state: &FeedbackState, e: &genu_schemas::FirstPeakEvent) -> Option<EarlyPeak> {
+        let (pct_of_baseline, change_pct, on_target) = state.preview_first_peak(e)?;
+        Some(EarlyPeak {
+            leg: Leg::from_index(e.leg)?,
+            step_index: e.step_index,
+            value_n: e.peak1_medial_n,
+            pct_of_baseline,
+            change_pct,
+            on_target,
+        })
+    }
+
+    /// One line for people: leg, step, value, share and verdict.
+    pub fn text(&self) -> String {
+        format!(
+            "{} #{}  first peak {:.0} N, foot down  {:.1} % of baseline  {:+.1} %  {}",
+            self.leg.name(),
+            self.step_index,
+            self.value_n,
+            self.pct_of_baseline,
+            self.change_pct,
+            if self.on_target {
+                "ON TARGET"
+            } else {
+                "off target"
+            }
+        )
+    }
 }
 
 impl ConsoleView {
@@ -117,7 +168,14 @@ impl ConsoleView {
             connection,
             prefix: prefix.to_string(),
             message,
+            early: None,
         }
+    }
+
+    /// The view with a stance's early first peak shown above the last step.
+    pub fn with_early(mut self, early: Option<EarlyPeak>) -> ConsoleView {
+        self.early = early.filter(|e| self.legs.shows(e.leg));
+        self
     }
 
     /// True when a step `pct_of_baseline` % of baseline is on target.
@@ -181,6 +239,17 @@ pub fn draw(view: &ConsoleView, frame: &mut Frame) {
     .split(inner);
 
     frame.render_widget(Paragraph::new(settings_lines(view)), rows[0]);
+    if let Some(e) = view
+        .early
+        .filter(|_| view.connection != Connection::NoDaemon)
+    {
+        let colour = if e.on_target { ON } else { OFF };
+        let line = Span::styled(
+            e.text(),
+            Style::new().fg(colour).add_modifier(Modifier::BOLD),
+        );
+        frame.render_widget(Paragraph::new(line), rows[1]);
+    }
     frame.render_widget(Paragraph::new(current_line(view)), rows[2]);
     draw_scale(view, frame, rows[3], rows[4], rows[5]);
     frame.render_widget(Paragraph::new(strip_lines(view)), rows[7]);
@@ -453,6 +522,35 @@ mod tests {
 
     fn view(state: &FeedbackState, recent: &RecentSteps, connection: Connection) -> ConsoleView {
         ConsoleView::new(state, recent, LegsShown::Both, connection, "genu", None)
+    }
+
+    #[test]
+    fn a_first_peak_is_shown_while_the_foot_is_down() {
+        // Baseline 1000 N (session's first steps), then a first peak of 850 N for step 2.
+        let (state, recent) = session(&[step(0, 1, 900.0, 0)]);
+        let e = genu_schemas::FirstPeakEvent {
+            leg: 0,
+            step_index: 2,
+            peak1_medial_n: 850.0,
+            ..Default::default()
+        };
+        let early = EarlyPeak::of(&state, &e).unwrap();
+        assert!(early.on_target);
+        let buf = render(&view(&state, &recent, Connection::Alive).with_early(Some(early)));
+        let (x, y) = find(&buf, "right #2  first peak 850 N, foot down").unwrap();
+        assert_eq!(buf[(x, y)].fg, Color::Green);
+        assert!(row_text(&buf, y).contains("85.0 % of baseline"));
+        // Only the right leg shown on the other leg's screen: not drawn.
+        let left_only = ConsoleView::new(
+            &state,
+            &recent,
+            LegsShown::Left,
+            Connection::Alive,
+            "genu",
+            None,
+        )
+        .with_early(Some(early));
+        assert!(find(&render(&left_only), "first peak 850").is_none());
     }
 
     #[test]

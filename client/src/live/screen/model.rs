@@ -11,7 +11,7 @@
 
 use serde::Serialize;
 
-use genu_schemas::{KneeLoadFrame, Leg, StepEvent};
+use genu_schemas::{FirstPeakEvent, KneeLoadFrame, Leg, StepEvent};
 
 use crate::feedback::scoring::{BaselineStance, Exclusion, FeedbackState, StepFeedback, Verdict};
 use crate::feedback::stance::{self, Resampled, StanceSample};
@@ -109,6 +109,10 @@ pub struct Screen {
     capture: [StanceCapture; 2],
     steps_seen: u64,
     views: u64,
+    /// The newest first peak of a shown leg whose step has not come yet.
+    early: Option<FirstPeakEvent>,
+    /// Each leg's newest step index, so a first peak read after its own step is not shown.
+    last_step_index: [Option<u64>; 2],
 }
 
 fn ns_to_s(t_ns: u64) -> f64 {
@@ -127,6 +131,8 @@ impl Screen {
             capture: Default::default(),
             steps_seen: 0,
             views: 0,
+            early: None,
+            last_step_index: [None, None],
         }
     }
 
@@ -154,8 +160,28 @@ impl Screen {
         }
     }
 
+    /// Shows a stance's first peak while the foot is down, until its step comes.
+    pub fn on_first_peak(&mut self, e: &FirstPeakEvent) {
+        let Some(leg) = Leg::from_index(e.leg) else {
+            return;
+        };
+        let stepped = self.last_step_index[leg.index()].is_some_and(|i| i >= e.step_index);
+        if self.legs.shows(leg) && !stepped {
+            self.early = Some(*e);
+        }
+    }
+
     /// Scores a step, and adds a baseline step's stance to the leg's baseline stance.
     pub fn on_step(&mut self, step: &StepEvent) -> Option<StepFeedback> {
+        if self
+            .early
+            .is_some_and(|e| e.leg == step.leg && e.step_index <= step.step_index)
+        {
+            self.early = None;
+        }
+        if let Some(leg) = Leg::from_index(step.leg) {
+            self.last_step_index[leg.index()] = Some(step.step_index);
+        }
         let f = self.feedback.on_step(step)?;
         self.steps_seen += 1;
         self.recent.push(StepView::new(f, step));
@@ -211,6 +237,7 @@ impl Screen {
                 .recent
                 .last_shown(self.legs)
                 .map(|s| CurrentStep::of(&s)),
+            early: self.early.and_then(|e| self.early_view(&e)),
             legs: shown.iter().map(|l| self.leg_view(*l)).collect(),
             trace: self.current_trace(&shown),
             excluded: Exclusion::ALL
@@ -219,6 +246,18 @@ impl Screen {
                 .collect(),
             steps_seen: self.steps_seen,
         }
+    }
+
+    fn early_view(&self, e: &FirstPeakEvent) -> Option<EarlyPeakView> {
+        let (pct_of_baseline, change_pct, on_target) = self.feedback.preview_first_peak(e)?;
+        Some(EarlyPeakView {
+            leg: Leg::from_index(e.leg)?.name(),
+            step_index: e.step_index,
+            state: if on_target { "on" } else { "off" },
+            value: round(e.peak1_medial_n, 1),
+            pct_of_baseline: round(pct_of_baseline, 1),
+            change_pct: round(change_pct, 1),
+        })
     }
 
     fn leg_view(&self, leg: Leg) -> LegView {
@@ -309,6 +348,9 @@ pub struct ScreenView {
     pub on_target_below: bool,
     /// The newest step of the legs shown.
     pub current: Option<CurrentStep>,
+    /// The first peak of a shown leg's stance still in progress, scored against its baseline
+    /// before the step comes (the metric being the first-peak medial force).
+    pub early: Option<EarlyPeakView>,
     /// The legs shown.
     pub legs: Vec<LegView>,
     /// The stance in progress (or the last), of the shown leg that stepped last.
@@ -388,6 +430,23 @@ impl CurrentStep {
             peak_kam_nm: round(s.peak_kam_nm, 1),
         }
     }
+}
+
+/// A stance's first peak while the foot is down.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct EarlyPeakView {
+    /// `right` or `left`.
+    pub leg: &'static str,
+    /// The index its step will have.
+    pub step_index: u64,
+    /// `on` or `off` target.
+    pub state: &'static str,
+    /// The first-peak medial force, N.
+    pub value: f64,
+    /// Share of baseline, %.
+    pub pct_of_baseline: f64,
+    /// Change against baseline, %.
+    pub change_pct: f64,
 }
 
 /// One leg's baseline, success rate and last steps.
@@ -531,6 +590,38 @@ mod tests {
             FeedbackState::new(Metric::FirstPeak, 3, -15.0),
             LegsShown::Both,
         )
+    }
+
+    #[test]
+    fn a_first_peak_is_shown_early_against_the_baseline_until_its_step_comes() {
+        let mut s = screen();
+        let early = |index: u64, peak_n: f64| FirstPeakEvent {
+            leg: 0,
+            step_index: index,
+            peak1_medial_n: peak_n,
+            ..Default::default()
+        };
+        // No baseline yet: nothing to score the early peak against.
+        s.on_first_peak(&early(0, 2000.0));
+        assert_eq!(s.view(Connection::Alive, "p").early, None);
+        for i in 0..3 {
+            walk(&mut s, 1000 * i, i, 2000.0, 0);
+        }
+        s.on_first_peak(&early(3, 1600.0));
+        let e = s.view(Connection::Alive, "p").early.unwrap();
+        assert_eq!((e.leg, e.step_index, e.state), ("right", 3, "on"));
+        assert_eq!((e.change_pct, e.pct_of_baseline), (-20.0, 80.0));
+        walk(&mut s, 3000, 3, 1600.0, 0);
+        assert_eq!(s.view(Connection::Alive, "p").early, None);
+        // Read after its own step (both in one poll): not shown.
+        s.on_first_peak(&early(3, 1600.0));
+        assert_eq!(s.view(Connection::Alive, "p").early, None);
+        // A stance already in doubt is not scored early.
+        s.on_first_peak(&FirstPeakEvent {
+            quality: flags::SOLVER_FALLBACK,
+            ..early(4, 1600.0)
+        });
+        assert_eq!(s.view(Connection::Alive, "p").early, None);
     }
 
     #[test]
