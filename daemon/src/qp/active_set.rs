@@ -168,6 +168,11 @@ pub struct ActiveSetSolver {
     cholesky: [[f64; MAX_ROWS]; MAX_ROWS],
     working_rows: [usize; MAX_ROWS],
     working_row_count: usize,
+    /// The problem revision and working set G and its factor were last built from scratch
+    /// for, while nothing has changed either since: a solve that starts from the same set on
+    /// the same rows (a frame whose pose did not change, and whose solve ended where it began)
+    /// reuses them, which gives the same numbers as rebuilding them.
+    factored: Option<(u64, WorkingSet)>,
 
     /// ‖x‖∞ and max(1, maxᵢ |hᵢxᵢ + gᵢ|) at the last subproblem solve: the scales of the
     /// feasibility and dual-sign tests, which always follow one.
@@ -210,6 +215,7 @@ impl ActiveSetSolver {
             cholesky: [[0.0; MAX_ROWS]; MAX_ROWS],
             working_rows: [0; MAX_ROWS],
             working_row_count: 0,
+            factored: None,
             x_max: 0.0,
             gradient_scale: 1.0,
             scratch: [0.0; MAX_VARS],
@@ -432,8 +438,12 @@ impl ActiveSetSolver {
                 VariableStatus::AtUpper => self.x[i] = p.upper[i],
             }
         }
-        self.rebuild_gram(p);
-        self.factorise(p, true)?;
+        if self.factored != Some((p.revision, self.working)) {
+            self.rebuild_gram(p);
+            self.factored = None;
+            self.factorise(p, true)?;
+            self.factored = Some((p.revision, self.working));
+        }
         self.solve_subproblem(p);
         self.restore_dual_feasibility(p, should_stop)
     }
@@ -559,6 +569,8 @@ impl ActiveSetSolver {
         should_stop: &mut dyn FnMut() -> bool,
     ) -> Result<(), QpStatus> {
         let n = p.n;
+        // G and its factor are about to be updated for another working set.
+        self.factored = None;
         if let Constraint::Row { row, .. } = constraint {
             self.ensure_gram_row(p, row);
         }
@@ -734,6 +746,7 @@ impl ActiveSetSolver {
     }
 
     fn drop_constraint(&mut self, p: &QpProblem, constraint: Blocking) {
+        self.factored = None;
         match constraint {
             Blocking::Row(j) => {
                 self.working.row_in_working_set[j] = false;
@@ -1099,6 +1112,52 @@ mod tests {
             QpStatus::Optimal
         );
         assert!(!polled);
+    }
+
+    #[test]
+    fn a_solve_on_unchanged_rows_reuses_the_factor_and_gives_the_rebuilt_numbers() {
+        // The same rows with a new right-hand side (a frame whose pose did not change): the
+        // solver that kept its factor and one that rebuilds it from the same working set agree
+        // bit for bit.
+        let shape = Shape {
+            muscles: 30,
+            reserves: 4,
+            m_eq: 4,
+            m_in: 2,
+        };
+        let mut reused = 0;
+        for seed in 0..200u64 {
+            let mut p = random_instance(seed, shape);
+            let mut kept = ActiveSetSolver::new();
+            if kept.solve(&p, Start::Cold, &mut never()) != QpStatus::Optimal {
+                continue;
+            }
+            // A first warm solve ends, most often, where it began, on a factor built for it.
+            for b in p.b_eq_mut() {
+                *b *= 1.0 + 1e-4;
+            }
+            kept.solve(&p, Start::Warm, &mut never());
+            let set = kept.working_set();
+            for b in p.b_eq_mut() {
+                *b *= 1.0 + 1e-4;
+            }
+            let revision = p.revision;
+            let factored_before = kept.factored;
+            let status = kept.solve(&p, Start::Warm, &mut never());
+            assert_eq!(p.revision, revision, "b changes keep the revision");
+            let mut rebuilt = ActiveSetSolver::new();
+            rebuilt.restore_working_set(&set);
+            rebuilt.working.shape = set.shape;
+            assert_eq!(rebuilt.solve(&p, Start::Warm, &mut never()), status);
+            assert_eq!(kept.x(), rebuilt.x(), "seed {seed}");
+            if factored_before == Some((revision, set)) && kept.iterations() == 0 {
+                reused += 1;
+            }
+        }
+        assert!(
+            reused > 20,
+            "the factor was reused in {reused} of 200 solves"
+        );
     }
 
     #[test]
