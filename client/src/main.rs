@@ -36,10 +36,18 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            // A closed pipe (`genu record ... | head`) is not an error worth a message.
-            if e.downcast_ref::<std::io::Error>()
-                .is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe)
-            {
+            // A closed pipe (`genu record ... | head`) is not an error worth a message, and
+            // SIGINT or SIGTERM during a wait is the stop that was asked for.
+            let broken_pipe = e
+                .downcast_ref::<std::io::Error>()
+                .is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe);
+            let interrupted = e.chain().any(|c| {
+                matches!(
+                    c.downcast_ref::<genu_schemas::ports::IpcError>(),
+                    Some(genu_schemas::ports::IpcError::Interrupted)
+                )
+            });
+            if broken_pipe || interrupted {
                 return ExitCode::SUCCESS;
             }
             eprintln!("genu: {}", genu_daemon::error_line::error_line(e.as_ref()));

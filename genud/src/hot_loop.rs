@@ -220,10 +220,6 @@ impl HotLoop {
 
     /// Runs until a termination request.
     pub fn run(mut self) -> Result<(), ShellError> {
-        // iceoryx2 installs its signal capture at the first look; genud's own handler then
-        // takes SIGINT and SIGTERM over from it (`signals`), before the first frame.
-        let _ = self.session.interrupted();
-        crate::signals::install()?;
         let mut counting = false;
         loop {
             match self.next_event() {
@@ -292,7 +288,7 @@ impl HotLoop {
     }
 
     fn termination_requested(&self) -> bool {
-        crate::signals::termination_requested() || self.counters.shutdown_requested()
+        self.session.interrupted() || self.counters.shutdown_requested()
     }
 
     fn next_event(&mut self) -> Event {

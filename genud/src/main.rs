@@ -11,7 +11,6 @@ mod hot_loop;
 mod housekeeping;
 mod realtime;
 mod session;
-mod signals;
 mod stats;
 mod warnings;
 

@@ -18,6 +18,7 @@ pub mod layout;
 pub mod markers;
 pub mod ports;
 pub mod services;
+pub mod signals;
 pub mod subject;
 
 pub use emg::{EMG_FRAME_SAMPLES, EmgFrame, MAX_EMG_CHANNELS};

@@ -10,7 +10,7 @@
 //! `/dev/shm` or `/tmp/iceoryx2` (see `LastOneOut` for the one file iceoryx2 would keep).
 
 use std::sync::Arc;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use iceoryx2::identifiers::UniqueNodeId;
 use iceoryx2::port::listener::{Listener, ListenerWaitError};
@@ -21,6 +21,11 @@ use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 
 use crate::services::{self, EVENT_NEW_DATA, OpenError, TopicPayload};
+use crate::signals;
+
+/// The longest a wait or sleep goes without looking for a termination request: a signalled
+/// genu process stops within about this.
+pub const SIGNAL_SLICE: Duration = Duration::from_millis(10);
 
 /// Errors of the ports.
 #[derive(Debug)]
@@ -75,7 +80,14 @@ impl Session {
     /// Joins the domain `prefix` as a node named `name`. SIGINT/SIGTERM are captured so that
     /// [`Session::interrupted`] can end loops cleanly.
     pub fn open(prefix: &str, name: &str) -> Result<Session, IpcError> {
+        // genu's handler is in place before the node exists, so a signal during start-up is
+        // kept, never the default action that would leave the node's files behind. iceoryx2
+        // installs its own at the node's first wait (a signal then is in its slot, which
+        // `interrupted` reads too); genu's takes over again after that, for good (`signals`).
+        signals::install().map_err(|e| port_error("signal handler", e))?;
         let node = services::create_node(prefix, name, true)?;
+        let _ = node.wait(Duration::ZERO);
+        signals::install().map_err(|e| port_error("signal handler", e))?;
         let last_one_out = Arc::new(LastOneOut {
             config: node.config().clone(),
             own_id: *node.id(),
@@ -92,14 +104,25 @@ impl Session {
         &self.prefix
     }
 
-    /// Sleeps `duration` (0 just checks); `Err(Interrupted)` on SIGINT/SIGTERM.
+    /// Sleeps `duration` (0 just checks); `Err(Interrupted)` on SIGINT/SIGTERM, within
+    /// [`SIGNAL_SLICE`] of it.
     pub fn sleep(&self, duration: Duration) -> Result<(), IpcError> {
-        self.node.wait(duration).map_err(|_| IpcError::Interrupted)
+        let deadline = Instant::now() + duration;
+        loop {
+            if self.interrupted() {
+                return Err(IpcError::Interrupted);
+            }
+            let left = deadline.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                return Ok(());
+            }
+            std::thread::sleep(left.min(SIGNAL_SLICE));
+        }
     }
 
-    /// True once SIGINT/SIGTERM arrived.
+    /// True once SIGINT/SIGTERM arrived, whatever came after it (`signals`).
     pub fn interrupted(&self) -> bool {
-        self.sleep(Duration::ZERO).is_err()
+        signals::termination_requested() || self.node.wait(Duration::ZERO).is_err()
     }
 
     /// Removes resources of dead nodes in this domain; returns (cleaned, failed).
@@ -263,12 +286,26 @@ impl<T: TopicPayload> Inbox<T> {
             let _ = self.listener.try_wait(|_| {});
             return Ok(());
         }
-        // A signal interrupts the wait's syscall; reporting it as `Interrupted` lets callers
-        // that stop on SIGTERM exit cleanly instead of failing with a port error.
-        match self.listener.timed_wait(|_| {}, timeout) {
-            Ok(_) => Ok(()),
-            Err(ListenerWaitError::InterruptSignal) => Err(IpcError::Interrupted),
-            Err(e) => Err(port_error("wait", e)),
+        // In slices, so a termination request is seen within one (`signals`: genu's handler
+        // sets a flag; the wait's syscall may resume rather than return).
+        let deadline = Instant::now() + timeout;
+        loop {
+            if signals::termination_requested() {
+                return Err(IpcError::Interrupted);
+            }
+            let left = deadline.saturating_duration_since(Instant::now());
+            let mut notified = false;
+            // A signal interrupts the wait's syscall; reporting it as `Interrupted` lets
+            // callers that stop on SIGTERM exit cleanly instead of failing with a port error.
+            match self
+                .listener
+                .timed_wait(|_| notified = true, left.min(SIGNAL_SLICE))
+            {
+                Ok(_) if notified || left <= SIGNAL_SLICE => return Ok(()),
+                Ok(_) => {}
+                Err(ListenerWaitError::InterruptSignal) => return Err(IpcError::Interrupted),
+                Err(e) => return Err(port_error("wait", e)),
+            }
         }
     }
 

@@ -1,14 +1,14 @@
-//! SIGINT and SIGTERM, read by genud itself.
+//! SIGINT and SIGTERM, read by genu's processes themselves.
 //!
 //! iceoryx2 0.10 keeps one slot for the last signal it caught, and it catches SIGCONT too: a
 //! service manager's stop (SIGTERM, then SIGCONT so that a stopped process can act on it)
 //! overwrote the SIGTERM before genud looked, and genud ran on (6 of 118 tries). Reading the
-//! slot also empties it, so two readers could take it from each other. Here a termination
-//! request sets a flag that no later signal and no reader clears.
+//! slot also empties it, so two readers (a loop's check, then a wait) could take it from each
+//! other, and a command went on until its next check, or for ever. Here a termination request
+//! sets a flag that no later signal and no reader clears. [`Session::open`](crate::ports::Session::open)
+//! installs it for every genu process.
 
 use std::sync::atomic::{AtomicBool, Ordering};
-
-use crate::error::ShellError;
 
 /// Set by the handler on SIGINT or SIGTERM; never cleared.
 static TERMINATION: AtomicBool = AtomicBool::new(false);
@@ -19,9 +19,9 @@ extern "C" fn on_termination(_signal: libc::c_int) {
 }
 
 /// Takes SIGINT and SIGTERM over from whatever handler is installed. Call it after
-/// iceoryx2's handler exists (a session's first `interrupted()` installs it), or iceoryx2
-/// installs its own over this one. Without `SA_RESTART`, so a blocking wait returns early.
-pub fn install() -> Result<(), ShellError> {
+/// iceoryx2's handler exists (a node's first wait installs it), or iceoryx2 installs its own
+/// over this one. Without `SA_RESTART`, so a blocking wait returns early.
+pub fn install() -> std::io::Result<()> {
     for signal in [libc::SIGINT, libc::SIGTERM] {
         // SAFETY: a zeroed sigaction is a valid value to fill in; the handler only stores an
         // atomic, and `sigemptyset`/`sigaction` get pointers to live locals.
@@ -32,10 +32,7 @@ pub fn install() -> Result<(), ShellError> {
             libc::sigaction(signal, &action, std::ptr::null_mut()) != 0
         };
         if failed {
-            return Err(ShellError::Thread(format!(
-                "cannot install the handler for signal {signal}: {}",
-                std::io::Error::last_os_error()
-            )));
+            return Err(std::io::Error::last_os_error());
         }
     }
     Ok(())
