@@ -17,6 +17,8 @@ use std::process::Command;
 
 #[test]
 fn ten_khz_to_eight_subscribers_loses_nothing_and_genud_memory_stays_flat() {
+    // The cores to itself: not beside the busy-session test below.
+    let _quiet = util::timing_lock();
     let d = util::Domain::new("load");
     let out = Command::new(util::release_bin("genu"))
         .args(["bench", "ipc", "--seconds", "10", "--rate", "10000"])
@@ -56,6 +58,7 @@ fn a_screen_session_beside_a_cpu_hog_reports_every_step_and_leaves_nothing() {
     // `genu bench load` end to end: genud, genu screen with a real headless Chromium, genu
     // feedback and a synthetic walk, beside one busy thread. What is scored depends on the
     // machine and is printed; every step and frame must be accounted for.
+    let _quiet = util::timing_lock();
     let d = util::Domain::new("bench-load");
     let out = Command::new(util::release_bin("genu"))
         .args(["bench", "load", "--hogs", "1", "--steps", "8"])

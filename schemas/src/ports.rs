@@ -294,6 +294,10 @@ impl<T: TopicPayload> Inbox<T> {
                 return Err(IpcError::Interrupted);
             }
             let left = deadline.saturating_duration_since(Instant::now());
+            // iceoryx2 waits on a socket with SO_RCVTIMEO (µs), where 0 means for ever.
+            if left < Duration::from_micros(1) {
+                return Ok(());
+            }
             let mut notified = false;
             // A signal interrupts the wait's syscall; reporting it as `Interrupted` lets
             // callers that stop on SIGTERM exit cleanly instead of failing with a port error.

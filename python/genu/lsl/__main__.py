@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
 import time
@@ -142,5 +143,14 @@ def main(argv=None) -> int:
     return 0
 
 
+def _exit(code: int) -> None:
+    """Ends the process once its session has closed (the domain's files are gone by then),
+    without the interpreter's teardown, in which liblsl's resolvers would take up to a second
+    to wind down (``sources.LIVE_RESOLVERS``) after a SIGINT or SIGTERM."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    _exit(main())

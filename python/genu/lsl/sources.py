@@ -26,11 +26,19 @@ OPEN_TIMEOUT_S = 10.0
 FORGET_S = 5.0
 
 
+# Every resolver made in this process. liblsl's resolver takes up to a second to wind down
+# when destroyed (it finishes its wave of queries), so a bridge that stops on SIGINT or SIGTERM
+# keeps them alive here and exits without destroying them (``genu.lsl.__main__``): nothing of
+# a resolver outlives the process.
+LIVE_RESOLVERS: list = []
+
+
 class Resolver:
     """Every LSL stream on the network, resolved continuously in the background."""
 
     def __init__(self):
         self._resolver = pylsl.ContinuousResolver(forget_after=FORGET_S)
+        LIVE_RESOLVERS.append(self._resolver)
 
     def find(self, query: str, skip) -> Optional["pylsl.StreamInfo"]:
         """The first stream ``query`` picks whose uid is not in ``skip``, or None."""
