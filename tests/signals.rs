@@ -33,9 +33,9 @@ impl XorShift {
 /// time from the signal to its exit.
 fn signalled_stop(d: &Domain, program: &str, args: &[&str], signal: i32, delay: Duration) -> f64 {
     let mut cmd = Command::new(util::bin(program));
+    util::python::python().environment(&mut cmd);
     cmd.args(args)
         .args(["--prefix", &d.prefix])
-        .env("GENU_PYTHON", &util::python::python().exe)
         .env("GENU_LOG", "error")
         .stdin(Stdio::null())
         .stdout(Stdio::null())
@@ -74,9 +74,7 @@ fn signalled_stop(d: &Domain, program: &str, args: &[&str], signal: i32, delay: 
 
 #[test]
 fn every_long_running_command_stops_on_sigint_and_sigterm_at_any_moment() {
-    // `genu lsl in` is not here yet: it stops, but 0.7–1.0 s after the signal (liblsl's
-    // resolver winding down), and near this test's limit on a busy machine.
-    let commands: [(&str, &[&str]); 7] = [
+    let commands: [(&str, &[&str]); 8] = [
         ("genud", &[]),
         ("genu", &["replay", "--synthetic"]),
         ("genu", &["record", "--out", "/dev/null"]),
@@ -84,6 +82,17 @@ fn every_long_running_command_stops_on_sigint_and_sigterm_at_any_moment() {
         ("genu", &["screen", "--listen", "127.0.0.1:0"]),
         ("genu", &["status", "--timeout", "30"]),
         ("genu", &["lsl", "out"]),
+        (
+            "genu",
+            &[
+                "lsl",
+                "in",
+                "--markers",
+                "none",
+                "--forces",
+                "name='none here'",
+            ],
+        ),
     ];
     let mut rng = XorShift(0x51c0_de5e_ed00_0001);
     for (program, args) in commands {

@@ -98,7 +98,7 @@ impl Housekeeping {
         let mut seq = 0u64;
         let mut warnings = FaultWarnings::new();
         while !self.counters.shutdown_requested() {
-            std::thread::sleep(POLL);
+            self.sleep_one_poll();
             if let Some(dumps) = &mut self.dumps {
                 dumps.write_pending();
             }
@@ -137,6 +137,20 @@ impl Housekeeping {
             tracing::info!(files = dumps.written(), "failing solves dumped");
         }
         Ok(())
+    }
+
+    /// Sleeps one [`POLL`], in slices, so that the hot loop's shutdown (on a signal) is seen
+    /// within one slice and genud stops without waiting out the period.
+    fn sleep_one_poll(&self) {
+        let until = Instant::now() + POLL;
+        while !self.counters.shutdown_requested() && !genu_schemas::signals::termination_requested()
+        {
+            let left = until.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                return;
+            }
+            std::thread::sleep(left.min(genu_schemas::ports::SIGNAL_SLICE));
+        }
     }
 
     fn status(

@@ -85,6 +85,13 @@ impl Python {
     /// working tree.
     pub fn command(&self) -> Command {
         let mut cmd = Command::new(&self.exe);
+        self.environment(&mut cmd);
+        cmd
+    }
+
+    /// Gives `cmd` (this interpreter, or `genu lsl`, which starts it) the working tree's
+    /// package first on `PYTHONPATH`, no bytecode in the tree, and `GENU_PYTHON`.
+    pub fn environment(&self, cmd: &mut Command) {
         let mut path = std::ffi::OsString::from(&self.package_dir);
         if let Some(rest) = std::env::var_os("PYTHONPATH").filter(|p| !p.is_empty()) {
             path.push(":");
@@ -92,8 +99,8 @@ impl Python {
         }
         cmd.env("PYTHONPATH", path)
             .env("PYTHONDONTWRITEBYTECODE", "1")
-            .env("PYTHONUNBUFFERED", "1");
-        cmd
+            .env("PYTHONUNBUFFERED", "1")
+            .env("GENU_PYTHON", &self.exe);
     }
 
     /// Runs `python ARGS` to completion, stdin closed.
