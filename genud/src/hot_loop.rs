@@ -16,7 +16,7 @@ use std::time::Duration;
 use genu_daemon::config::{Config, WaitStrategy};
 use genu_daemon::muscles::MuscleModel;
 use genu_daemon::pipeline::{EmgFeed, FrameClock, Pipeline, PlateOutput};
-use genu_schemas::clock::monotonic_ns;
+use genu_schemas::clock::{monotonic_ns, thread_cpu_ns};
 use genu_schemas::ports::{Inbox, Outbox, Session};
 use genu_schemas::{
     EmgFrame, FirstPeakEvent, ForcePlateFrame, KinematicsFrame, KneeLoadFrame, StepEvent,
@@ -68,18 +68,6 @@ impl FrameClock for Deadline {
     }
 }
 
-/// CPU time this thread has run, ns (CLOCK_THREAD_CPUTIME_ID).
-fn thread_cpu_ns() -> u64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: `ts` is a valid, writable timespec; the calling thread's CPU clock always
-    // exists on Linux.
-    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
-    (ts.tv_sec as u64) * 1_000_000_000 + ts.tv_nsec as u64
-}
-
 /// Brings `inbox`'s publisher connections up to date, counted as iceoryx2's allocations: a
 /// publisher that restarted (or a new one) is connected here, before the receive whose
 /// closure runs the pipeline, so the frame path itself never pays for it.
@@ -115,8 +103,8 @@ struct Received {
 }
 
 pub struct HotLoop {
-    /// Every port below is registered under this session's node.
-    session: Session,
+    /// Every port below is registered under this session's node, which lives as long as they do.
+    _session: Session,
     plates: Inbox<ForcePlateFrame>,
     kinematics: Inbox<KinematicsFrame>,
     emg: Inbox<EmgFrame>,
@@ -177,7 +165,7 @@ impl HotLoop {
         let steps = session.outbox::<StepEvent>()?;
         let first_peaks = session.outbox::<FirstPeakEvent>()?;
         Ok(HotLoop {
-            session,
+            _session: session,
             plates,
             kinematics,
             emg,
@@ -287,8 +275,10 @@ impl HotLoop {
         }
     }
 
+    /// Checked on every wake-up, so the flag alone (an atomic load; `Session::open` put genu's
+    /// handler in place), not `Session::interrupted`, which also asks iceoryx2.
     fn termination_requested(&self) -> bool {
-        self.session.interrupted() || self.counters.shutdown_requested()
+        genu_schemas::signals::termination_requested() || self.counters.shutdown_requested()
     }
 
     fn next_event(&mut self) -> Event {

@@ -24,7 +24,6 @@ use std::cell::RefCell;
 use std::fs::File;
 use std::io::{BufRead, BufReader, Write};
 use std::os::fd::{AsRawFd, FromRawFd, OwnedFd};
-use std::os::unix::fs::PermissionsExt;
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -85,7 +84,7 @@ impl Browser {
     /// Panics with a clear message when no chromium is found, or when it does not start (the
     /// message quotes the end of its log).
     pub fn launch() -> Browser {
-        let exe = find_chromium().unwrap_or_else(|| {
+        let exe = genu_client::bench::chromium::find().unwrap_or_else(|| {
             panic!(
                 "headless Chromium not found (looked for $GENU_CHROMIUM, chromium, \
                  chromium-browser): run scripts/test, or: apt-get install chromium"
@@ -503,25 +502,6 @@ pub fn base64_decode(text: &str) -> Result<Vec<u8>, String> {
         out.extend_from_slice(&[b0, b1, b2][..3 - pad]);
     }
     Ok(out)
-}
-
-/// `$GENU_CHROMIUM` if set (it must then exist), else the first `chromium` or
-/// `chromium-browser` on `PATH`.
-fn find_chromium() -> Option<PathBuf> {
-    fn executable(p: &Path) -> bool {
-        p.metadata()
-            .is_ok_and(|m| m.is_file() && m.permissions().mode() & 0o111 != 0)
-    }
-    if let Some(p) = std::env::var_os("GENU_CHROMIUM") {
-        let p = PathBuf::from(p);
-        return executable(&p).then_some(p);
-    }
-    let path = std::env::var_os("PATH")?;
-    ["chromium", "chromium-browser"].iter().find_map(|name| {
-        std::env::split_paths(&path)
-            .map(|d| d.join(name))
-            .find(|p| executable(p))
-    })
 }
 
 /// A pipe whose both ends are close-on-exec: (read, write).

@@ -52,10 +52,11 @@ struct Report {
     fallbacks: u64,
 }
 
-/// What the session's subscriber saw while the walk ran.
+/// What the session's subscriber saw while the walk ran, and what the walk sent.
 struct Seen {
     steps: Vec<StepEvent>,
     tally: LatencyTally,
+    frames_sent: u64,
 }
 
 pub fn run(args: BenchLoadArgs) -> anyhow::Result<()> {
@@ -147,7 +148,7 @@ fn walk(
     genu_bin: &Path,
     prefix: &str,
     step_count: usize,
-) -> anyhow::Result<(Seen, u64)> {
+) -> anyhow::Result<Seen> {
     let mut replay = Spawned::start(
         "genu replay",
         Command::new(genu_bin)
@@ -159,6 +160,7 @@ fn walk(
     let mut seen = Seen {
         steps: Vec::with_capacity(step_count + 4),
         tally: LatencyTally::new()?,
+        frames_sent: 0,
     };
     let mut ended: Option<Instant> = None;
     while ended.is_none_or(|t| t.elapsed() < Duration::from_secs(1)) {
@@ -183,8 +185,8 @@ fn walk(
     if let Some(mut e) = replay.child.stderr.take() {
         std::io::Read::read_to_string(&mut e, &mut stderr)?;
     }
-    let (sent, _) = parse_replay(&stderr)?;
-    Ok((seen, sent))
+    (seen.frames_sent, _) = parse_replay(&stderr)?;
+    Ok(seen)
 }
 
 /// N threads that keep a CPU busy each until dropped.
@@ -234,7 +236,7 @@ struct Browser {
 impl Browser {
     fn open(url: &str) -> anyhow::Result<Browser> {
         use std::os::unix::process::CommandExt;
-        let chromium = find_chromium().context(
+        let chromium = genu_client::bench::chromium::find().context(
             "headless Chromium not found (looked for $GENU_CHROMIUM, chromium, \
              chromium-browser on PATH): install Debian's `chromium`, or pass --no-browser",
         )?;
@@ -285,19 +287,6 @@ impl Drop for Browser {
     }
 }
 
-/// Chromium from `$GENU_CHROMIUM`, else `chromium` or `chromium-browser` on PATH.
-fn find_chromium() -> Option<PathBuf> {
-    if let Some(p) = std::env::var_os("GENU_CHROMIUM") {
-        return Some(PathBuf::from(p));
-    }
-    let path = std::env::var_os("PATH")?;
-    ["chromium", "chromium-browser"].iter().find_map(|name| {
-        std::env::split_paths(&path)
-            .map(|d| d.join(name))
-            .find(|p| p.is_file())
-    })
-}
-
 /// Processes whose command line contains `marker`.
 fn processes_mentioning(marker: &str) -> Vec<i32> {
     let Ok(dir) = std::fs::read_dir("/proc") else {
@@ -311,7 +300,7 @@ fn processes_mentioning(marker: &str) -> Vec<i32> {
         .collect()
 }
 
-fn report(args: &BenchLoadArgs, (seen, sent): &(Seen, u64), daemon: &DaemonStatus) -> Report {
+fn report(args: &BenchLoadArgs, seen: &Seen, daemon: &DaemonStatus) -> Report {
     let mut excluded: Vec<(&'static str, usize)> =
         Exclusion::ALL.iter().map(|e| (e.name(), 0)).collect();
     let mut scored = 0;
@@ -339,7 +328,7 @@ fn report(args: &BenchLoadArgs, (seen, sent): &(Seen, u64), daemon: &DaemonStatu
             .map(|s| u64::from(s.fallback_frames))
             .sum(),
         steps_with_fallback_frames: seen.steps.iter().filter(|s| s.fallback_frames > 0).count(),
-        frames_sent: *sent,
+        frames_sent: seen.frames_sent,
         frames_received: seen.tally.received(),
         p50_us: latency.p50_us,
         p99_us: latency.p99_us,

@@ -16,7 +16,7 @@ use genu_schemas::Leg;
 use crate::feedback::scoring::{
     Exclusion, FeedbackState, Metric, SUCCESS_WINDOW, StepFeedback, Verdict, reaches_target,
 };
-pub use crate::live::display::{Connection, LegsShown, RecentSteps, StepView};
+pub use crate::live::display::{Connection, EarlyPeak, LegsShown, RecentSteps, StepView};
 
 /// Steps per leg each strip shows.
 pub const STRIP_STEPS: usize = 10;
@@ -85,55 +85,6 @@ pub struct ConsoleView {
     pub message: Option<String>,
     /// A stance's first peak, scored while the foot is still down.
     pub early: Option<EarlyPeak>,
-}
-
-/// A stance's first peak against the leg's baseline, before its step comes.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct EarlyPeak {
-    /// The leg.
-    pub leg: Leg,
-    /// The index its step will have.
-    pub step_index: u64,
-    /// The first-peak medial force, N.
-    pub value_n: f64,
-    /// Share of baseline, %.
-    pub pct_of_baseline: f64,
-    /// Change against baseline, %.
-    pub change_pct: f64,
-    /// Whether it reaches the target.
-    pub on_target: bool,
-}
-
-impl EarlyPeak {
-    /// `e` as `state` scores it early (`FeedbackState::preview_first_peak`), if it can.
-    pub fn of(state: &FeedbackState, e: &genu_schemas::FirstPeakEvent) -> Option<EarlyPeak> {
-        let (pct_of_baseline, change_pct, on_target) = state.preview_first_peak(e)?;
-        Some(EarlyPeak {
-            leg: Leg::from_index(e.leg)?,
-            step_index: e.step_index,
-            value_n: e.peak1_medial_n,
-            pct_of_baseline,
-            change_pct,
-            on_target,
-        })
-    }
-
-    /// One line for people: leg, step, value, share and verdict.
-    pub fn text(&self) -> String {
-        format!(
-            "{} #{}  first peak {:.0} N, foot down  {:.1} % of baseline  {:+.1} %  {}",
-            self.leg.name(),
-            self.step_index,
-            self.value_n,
-            self.pct_of_baseline,
-            self.change_pct,
-            if self.on_target {
-                "ON TARGET"
-            } else {
-                "off target"
-            }
-        )
-    }
 }
 
 impl ConsoleView {

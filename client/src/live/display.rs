@@ -1,14 +1,14 @@
 //! What every live feedback display shows besides the scores themselves: the daemon's
-//! health, the legs shown and the last steps. Shared by the operator console
+//! health, the legs shown, the last steps, and a stance's first peak while the foot is down. Shared by the operator console
 //! ([`crate::live::console`]) and the patient screen ([`crate::live::screen`]); knows nothing of how
 //! either draws.
 
 use std::collections::VecDeque;
 use std::time::Duration;
 
-use genu_schemas::{Leg, StepEvent};
+use genu_schemas::{FirstPeakEvent, Leg, StepEvent};
 
-use crate::feedback::scoring::StepFeedback;
+use crate::feedback::scoring::{FeedbackState, StepFeedback};
 
 /// Steps per leg a display keeps: the patient screen's strip shows them all, the console's
 /// the last [`crate::live::console::STRIP_STEPS`].
@@ -20,6 +20,55 @@ pub const NO_DAEMON_AFTER: Duration = Duration::from_secs(2);
 /// A walking subject lands a step on each leg about every second; this long without one
 /// means the plates or the pose stream stopped, not that the subject paused between steps.
 pub const STALE_AFTER: Duration = Duration::from_secs(5);
+
+/// A stance's first peak against the leg's baseline, before its step comes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EarlyPeak {
+    /// The leg.
+    pub leg: Leg,
+    /// The index its step will have.
+    pub step_index: u64,
+    /// The first-peak medial force, N.
+    pub value_n: f64,
+    /// Share of baseline, %.
+    pub pct_of_baseline: f64,
+    /// Change against baseline, %.
+    pub change_pct: f64,
+    /// Whether it reaches the target.
+    pub on_target: bool,
+}
+
+impl EarlyPeak {
+    /// `e` as `state` scores it early (`FeedbackState::preview_first_peak`), if it can.
+    pub fn of(state: &FeedbackState, e: &FirstPeakEvent) -> Option<EarlyPeak> {
+        let (pct_of_baseline, change_pct, on_target) = state.preview_first_peak(e)?;
+        Some(EarlyPeak {
+            leg: Leg::from_index(e.leg)?,
+            step_index: e.step_index,
+            value_n: e.peak1_medial_n,
+            pct_of_baseline,
+            change_pct,
+            on_target,
+        })
+    }
+
+    /// One line for people: leg, step, value, share and verdict.
+    pub fn text(&self) -> String {
+        format!(
+            "{} #{}  first peak {:.0} N, foot down  {:.1} % of baseline  {:+.1} %  {}",
+            self.leg.name(),
+            self.step_index,
+            self.value_n,
+            self.pct_of_baseline,
+            self.change_pct,
+            if self.on_target {
+                "ON TARGET"
+            } else {
+                "off target"
+            }
+        )
+    }
+}
 
 /// What the console shows of the daemon's health.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -15,7 +15,7 @@ use genu_schemas::{FirstPeakEvent, KneeLoadFrame, Leg, StepEvent};
 
 use crate::feedback::scoring::{BaselineStance, Exclusion, FeedbackState, StepFeedback, Verdict};
 use crate::feedback::stance::{self, Resampled, StanceSample};
-use crate::live::display::{Connection, LegsShown, RECENT_STEPS, RecentSteps, StepView};
+use crate::live::display::{Connection, EarlyPeak, LegsShown, RECENT_STEPS, RecentSteps, StepView};
 
 /// Time between the trace's samples, s: 100 Hz is smooth at any screen size, and keeps a
 /// 1 s stance to 100 points per view.
@@ -109,9 +109,10 @@ pub struct Screen {
     capture: [StanceCapture; 2],
     steps_seen: u64,
     views: u64,
-    /// The newest first peak of a shown leg whose step has not come yet.
+    /// The newest first peak of a shown leg; shown until its step comes.
     early: Option<FirstPeakEvent>,
-    /// Each leg's newest step index, so a first peak read after its own step is not shown.
+    /// Each leg's newest step index: a first peak whose step has come (even when the two were
+    /// read in one poll) is not shown.
     last_step_index: [Option<u64>; 2],
 }
 
@@ -162,23 +163,13 @@ impl Screen {
 
     /// Shows a stance's first peak while the foot is down, until its step comes.
     pub fn on_first_peak(&mut self, e: &FirstPeakEvent) {
-        let Some(leg) = Leg::from_index(e.leg) else {
-            return;
-        };
-        let stepped = self.last_step_index[leg.index()].is_some_and(|i| i >= e.step_index);
-        if self.legs.shows(leg) && !stepped {
+        if Leg::from_index(e.leg).is_some_and(|l| self.legs.shows(l)) {
             self.early = Some(*e);
         }
     }
 
     /// Scores a step, and adds a baseline step's stance to the leg's baseline stance.
     pub fn on_step(&mut self, step: &StepEvent) -> Option<StepFeedback> {
-        if self
-            .early
-            .is_some_and(|e| e.leg == step.leg && e.step_index <= step.step_index)
-        {
-            self.early = None;
-        }
         if let Some(leg) = Leg::from_index(step.leg) {
             self.last_step_index[leg.index()] = Some(step.step_index);
         }
@@ -249,14 +240,15 @@ impl Screen {
     }
 
     fn early_view(&self, e: &FirstPeakEvent) -> Option<EarlyPeakView> {
-        let (pct_of_baseline, change_pct, on_target) = self.feedback.preview_first_peak(e)?;
-        Some(EarlyPeakView {
-            leg: Leg::from_index(e.leg)?.name(),
-            step_index: e.step_index,
-            state: if on_target { "on" } else { "off" },
-            value: round(e.peak1_medial_n, 1),
-            pct_of_baseline: round(pct_of_baseline, 1),
-            change_pct: round(change_pct, 1),
+        let early = EarlyPeak::of(&self.feedback, e)?;
+        let stepped = self.last_step_index[early.leg.index()].is_some_and(|i| i >= e.step_index);
+        (!stepped).then(|| EarlyPeakView {
+            leg: early.leg.name(),
+            step_index: early.step_index,
+            state: if early.on_target { "on" } else { "off" },
+            value: round(early.value_n, 1),
+            pct_of_baseline: round(early.pct_of_baseline, 1),
+            change_pct: round(early.change_pct, 1),
         })
     }
 
